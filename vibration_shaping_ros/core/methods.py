@@ -1,0 +1,181 @@
+"""Methods: a profile (reference family + smoothing filter) and an input shaper, as one planner.
+
+| profile        | reference                          | smoothing filter                  |
+|----------------|------------------------------------|-----------------------------------|
+| `cubic`        | cubic polynomial (eq. 6)           | none (jerk unbounded at the ends) |
+| `quintic`      | quintic polynomial (eq. 10)        | none                              |
+| `trapezoid`    | acceleration-limited (eq. 12-13)   | none (jerk unbounded)             |
+| `ruckig`       | ruckig, time-optimal jerk-limited  | none                              |
+| `jerk_limited` | acceleration-limited               | box of m Td (first mode)          |
+| `damped_jerk`  | acceleration-limited               | truncated exponential of m Td     |
+
+The shaper (`+zv`, `+zvd`, ...) cancels the modes the profile does not: all modes for the first
+four profiles, every mode but the first for `jerk_limited` and `damped_jerk`.
+
+Jerk tuning (THEORY.md section 3): `jerk_limited` takes the smallest m for which the jerk limit
+holds at full acceleration; `damped_jerk` may also lower the reference acceleration to
+Jmax Tj / k and takes the faster of the two. Both check the exact peak jerk of the filtered
+motion, so short moves whose phases overlap still honour the limit.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Optional, Sequence, Tuple
+
+from .limits import JointLimits, Mode
+from .reference import PiecewiseReference
+from .shaped_motion import LIMIT_TOLERANCE, ReferencePlanner, ShapedMotion
+from .shapers import SHAPER_NAMES, shaper_for_modes
+from .smoothing import SmoothingFilter
+
+PROFILES = ('cubic', 'quintic', 'trapezoid', 'ruckig', 'jerk_limited', 'damped_jerk')
+"""Profile names, in the order of the paper."""
+
+SMOOTHED_PROFILES = ('jerk_limited', 'damped_jerk')
+"""Profiles whose smoothing filter cancels the first mode."""
+
+UNBOUNDED_JERK_PROFILES = ('cubic', 'trapezoid')
+"""Profiles whose acceleration jumps: the jerk limit cannot hold."""
+
+
+def parse_method(text: str) -> Tuple[str, str]:
+    """'damped_jerk+zv' -> ('damped_jerk', 'zv'); 'ruckig' -> ('ruckig', 'none')."""
+    profile, _, shaper = str(text).strip().partition('+')
+    shaper = shaper or 'none'
+    if profile not in PROFILES:
+        raise ValueError(f'unknown profile {profile!r}; choose one of {", ".join(PROFILES)}')
+    if shaper not in SHAPER_NAMES:
+        raise ValueError(f'unknown shaper {shaper!r}; choose one of {", ".join(SHAPER_NAMES)}')
+    return profile, shaper
+
+
+@dataclass(frozen=True)
+class MotionPlanner:
+    """Plans rest-to-rest motions of one joint with one method.
+
+    Guarantees (checked by the tests): the motion starts and ends at rest, ends exactly at the
+    goal, and never exceeds the velocity, acceleration and position limits; the jerk limit holds
+    too except for the profiles in UNBOUNDED_JERK_PROFILES. Raises ValueError for an unknown
+    profile or shaper, or a smoothed profile without a mode.
+    """
+
+    profile: str
+    limits: JointLimits
+    modes: Tuple[Mode, ...] = ()
+    shaper: str = 'none'
+    vtol: float = 0.05
+
+    def __post_init__(self) -> None:
+        parse_method(f'{self.profile}+{self.shaper}')
+        object.__setattr__(self, 'modes', tuple(self.modes))
+        if self.profile in SMOOTHED_PROFILES and not self.modes:
+            raise ValueError(f'profile {self.profile} needs at least one mode')
+        shaped_modes = self.modes[1:] if self.profile in SMOOTHED_PROFILES else self.modes
+        object.__setattr__(self, '_shaper', shaper_for_modes(self.shaper, shaped_modes,
+                                                             self.vtol))
+
+    @classmethod
+    def from_method(cls, method: str, limits: JointLimits,
+                    modes: Sequence[Mode]) -> 'MotionPlanner':
+        """From a method string such as 'ruckig+zvd'."""
+        profile, shaper = parse_method(method)
+        return cls(profile, limits, tuple(modes), shaper)
+
+    @property
+    def method(self) -> str:
+        """'profile' or 'profile+shaper'."""
+        return self.profile if self.shaper == 'none' else f'{self.profile}+{self.shaper}'
+
+    def describe(self, motion: Optional[ShapedMotion] = None) -> str:
+        """One line naming the method and, for a planned motion, its tuning."""
+        text = self.method
+        if motion is not None and motion.smoothing is not None:
+            periods = motion.smoothing.length / self.modes[0].damped_period
+            text += (f' (Tj = {motion.smoothing.length * 1e3:.1f} ms = {periods:.0f} Td, '
+                     f'reference acceleration {motion.planner.max_acceleration:.4g})')
+        return text
+
+    def hold(self, position: float, time: float) -> ShapedMotion:
+        """A motion resting at `position` from `time` on."""
+        return ShapedMotion(PiecewiseReference.at_rest(position, time),
+                            self._reference_planner(self.limits.max_acceleration), self.limits,
+                            start_time=time)
+
+    def plan(self, start: float, goal: float, start_time: float = 0.0) -> ShapedMotion:
+        """The rest-to-rest motion from `start` to `goal` beginning at `start_time` (s)."""
+        start, goal = float(start), float(goal)
+        self.limits.check_position(start)
+        self.limits.check_position(goal)
+        if self.profile in SMOOTHED_PROFILES:
+            return self._plan_smoothed(start, goal, start_time)
+        return self._motion(self._reference_planner(self.limits.max_acceleration), None,
+                            start, goal, start_time)
+
+    def _reference_planner(self, acceleration: float) -> ReferencePlanner:
+        limits = self.limits
+        if self.profile in ('cubic', 'quintic'):
+            return ReferencePlanner(self.profile, limits.max_velocity, acceleration,
+                                    limits.max_jerk)
+        jerk = limits.max_jerk if self.profile == 'ruckig' else math.inf
+        return ReferencePlanner('ruckig', limits.max_velocity, acceleration, jerk)
+
+    def _motion(self, planner: ReferencePlanner, smoothing: Optional[SmoothingFilter],
+                start: float, goal: float, start_time: float) -> ShapedMotion:
+        reference = planner.plan((start, 0.0, 0.0), goal, start_time)
+        limits = self.limits
+        if self.profile in UNBOUNDED_JERK_PROFILES:
+            limits = replace(limits, max_jerk=math.inf)
+        return ShapedMotion(reference, planner, limits, smoothing, self._shaper,
+                            start_time=start_time)
+
+    def _plan_smoothed(self, start: float, goal: float, start_time: float) -> ShapedMotion:
+        """Smallest m (jerk_limited), or fastest (m, reference acceleration) (damped_jerk)."""
+        mode, limits = self.modes[0], self.limits
+        damped = self.profile == 'damped_jerk'
+        best: Optional[ShapedMotion] = None
+        # |jerk| <= 2 k A / Tj always, so this many periods always suffice at full acceleration.
+        probe = SmoothingFilter.for_mode(mode, 1, damped)
+        enough = 2.0 * probe.jerk_factor * limits.max_acceleration / (probe.length
+                                                                       * limits.max_jerk)
+        for periods in range(1, max(1, math.ceil(enough)) + 2):
+            smoothing = SmoothingFilter.for_mode(mode, periods, damped)
+            if best is not None and smoothing.length >= best.duration:
+                break
+            acceleration = limits.max_acceleration
+            if damped:
+                acceleration = min(acceleration,
+                                   limits.max_jerk * smoothing.length / smoothing.jerk_factor)
+            motion = self._fit_acceleration(smoothing, acceleration, start, goal, start_time,
+                                            lower=damped)
+            if motion is not None and (best is None or motion.duration < best.duration):
+                best = motion
+                if not damped:
+                    break
+        if best is None:
+            raise RuntimeError(f'no {self.profile} motion from {start} to {goal} holds the '
+                               f'jerk limit')
+        return best
+
+    def _fit_acceleration(self, smoothing: SmoothingFilter, acceleration: float, start: float,
+                          goal: float, start_time: float,
+                          lower: bool) -> Optional[ShapedMotion]:
+        """The motion at `acceleration`, or (if `lower`) at the largest lower one whose exact
+        peak jerk holds the limit (phases overlap on short moves)."""
+        limit = self.limits.max_jerk * (1.0 + LIMIT_TOLERANCE)
+        for _ in range(40):
+            motion = self._motion(self._reference_planner(acceleration), smoothing, start, goal,
+                                  start_time)
+            jerk = motion.peaks()[2]
+            if jerk <= limit:
+                return motion
+            if not lower:
+                return None
+            acceleration *= min(0.95, self.limits.max_jerk / jerk)
+        return None
+
+
+def plan(method: str, start: float, goal: float, limits: JointLimits, modes: Sequence[Mode],
+         start_time: float = 0.0) -> ShapedMotion:
+    """Plan one rest-to-rest move with `method` ('profile' or 'profile+shaper')."""
+    return MotionPlanner.from_method(method, limits, modes).plan(start, goal, start_time)

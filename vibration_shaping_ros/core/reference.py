@@ -1,0 +1,299 @@
+"""Reference motions: piecewise polynomials in time that already honour the kinematic limits.
+
+A reference is the first stage of every method (reference -> smoothing filter -> shaper ->
+samples). It is stored exactly, as position polynomials on consecutive time intervals, so the
+filters downstream can be applied in closed form. Before its first break the reference rests at
+its first position, after its last break at its final position (final velocity and acceleration
+are zero).
+
+Families planned here:
+- `ruckig_reference`: time-optimal from any state (position, velocity, acceleration) to a goal at
+  rest, with ruckig; `max_jerk = inf` gives the acceleration-limited (trapezoidal velocity) move.
+- `polynomial_reference`: the cubic (eq. 6) and quintic (eq. 10) moves of the paper, with the
+  shortest duration that respects the limits.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Tuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+from .limits import JointLimits
+
+DEGREE = 5
+"""Highest polynomial degree stored for a piece (quintic)."""
+
+State = Tuple[float, float, float]
+"""(position, velocity, acceleration)."""
+
+# _DERIVATIVE[k] maps ascending coefficients c_0..c_5 to those of the k-th derivative:
+# derivative_coefficients = coefficients @ _DERIVATIVE[k].
+_DERIVATIVE = np.zeros((DEGREE + 1, DEGREE + 1, DEGREE + 1))
+for _k in range(DEGREE + 1):
+    for _i in range(_k, DEGREE + 1):
+        _DERIVATIVE[_k, _i, _i - _k] = math.factorial(_i) / math.factorial(_i - _k)
+_POWERS = np.arange(DEGREE + 1)
+
+
+def derivatives_at(coefficients: np.ndarray, local: np.ndarray, orders: int) -> np.ndarray:
+    """Derivatives 0..orders-1 of polynomials with ascending `coefficients` (..., DEGREE + 1)
+    at `local` (same leading shape): shape (orders, ...)."""
+    powers = local[..., None] ** _POWERS
+    return np.einsum('...i,kij,...j->k...', coefficients, _DERIVATIVE[:orders], powers)
+
+
+@dataclass(frozen=True)
+class PiecewiseReference:
+    """Position q(t) = origin + sum_i c[j, i] (t - breaks[j])^i on [breaks[j], breaks[j+1]].
+
+    `breaks` are absolute times (s), strictly increasing; `coefficients` has shape
+    (len(breaks) - 1, DEGREE + 1), ascending powers, positions relative to `origin`.
+    """
+
+    breaks: np.ndarray
+    coefficients: np.ndarray
+    origin: float = 0.0
+
+    def __post_init__(self) -> None:
+        breaks = np.asarray(self.breaks, dtype=float)
+        coefficients = np.asarray(self.coefficients, dtype=float).reshape(-1, DEGREE + 1)
+        if breaks.ndim != 1 or len(breaks) != len(coefficients) + 1:
+            raise ValueError('breaks must have one entry more than there are pieces')
+        if not np.all(np.isfinite(breaks)) or not np.all(np.isfinite(coefficients)):
+            raise ValueError('reference breaks and coefficients must be finite')
+        if np.any(np.diff(breaks) <= 0.0):
+            raise ValueError('reference breaks must increase strictly')
+        object.__setattr__(self, 'breaks', breaks)
+        object.__setattr__(self, 'coefficients', coefficients)
+
+    @classmethod
+    def at_rest(cls, position: float, time: float) -> 'PiecewiseReference':
+        """A reference resting at `position`, with one short constant piece from `time`."""
+        return cls(np.array([time, time + 1e-3]), np.zeros((1, DEGREE + 1)), float(position))
+
+    @property
+    def start_time(self) -> float:
+        """First break (s)."""
+        return float(self.breaks[0])
+
+    @property
+    def end_time(self) -> float:
+        """Last break (s): the reference rests at its final position from here on."""
+        return float(self.breaks[-1])
+
+    @property
+    def final_position(self) -> float:
+        """Position after the last break."""
+        width = self.breaks[-1] - self.breaks[-2]
+        return self.origin + float(np.polynomial.polynomial.polyval(width,
+                                                                    self.coefficients[-1]))
+
+    @property
+    def first_position(self) -> float:
+        """Position before the first break."""
+        return self.origin + float(self.coefficients[0, 0])
+
+    def evaluate(self, times: ArrayLike, order: int = 0) -> np.ndarray:
+        """The `order`-th derivative (0..DEGREE) at `times` (s), exact; rest outside the breaks."""
+        return self.derivatives(times, order + 1)[order]
+
+    def derivatives(self, times: ArrayLike, orders: int = 4) -> np.ndarray:
+        """Derivatives 0..orders-1 at `times` (s): shape (orders, n); rest outside the breaks."""
+        times = np.asarray(times, dtype=float)
+        index = np.clip(np.searchsorted(self.breaks, times, side='right') - 1,
+                        0, len(self.coefficients) - 1)
+        local = np.clip(times, self.breaks[0], self.breaks[-1]) - self.breaks[index]
+        values = derivatives_at(self.coefficients[index], local, orders)
+        outside = (times < self.breaks[0]) | (times > self.breaks[-1])
+        values[1:] = np.where(outside, 0.0, values[1:])
+        values[0] += self.origin
+        return values
+
+    def state(self, time: float) -> State:
+        """(position, velocity, acceleration) at `time`, right-continuous."""
+        return tuple(float(self.evaluate(time, k)) for k in range(3))
+
+    def truncated_before(self, time: float) -> 'PiecewiseReference':
+        """Pieces up to `time` (the last one cut there, or a resting piece added after the end);
+        `time` must exceed the first break."""
+        if time <= self.breaks[0]:
+            raise ValueError(f'cannot truncate at {time} before the first break {self.breaks[0]}')
+        if time > self.breaks[-1]:
+            rest = np.eye(1, DEGREE + 1) * (self.final_position - self.origin)
+            return PiecewiseReference(np.append(self.breaks, time),
+                                      np.vstack([self.coefficients, rest]), self.origin)
+        keep = int(np.searchsorted(self.breaks, time, side='left'))
+        return PiecewiseReference(np.append(self.breaks[:keep], time),
+                                  self.coefficients[:keep], self.origin)
+
+    def followed_by(self, other: 'PiecewiseReference') -> 'PiecewiseReference':
+        """This reference up to `other.start_time`, then `other` (re-expressed on our origin)."""
+        head = self.truncated_before(other.start_time) if other.start_time > self.start_time \
+            else None
+        tail = other.coefficients.copy()
+        tail[:, 0] += other.origin - self.origin
+        if head is None:
+            return PiecewiseReference(other.breaks, tail, self.origin)
+        return PiecewiseReference(np.concatenate([head.breaks, other.breaks[1:]]),
+                                  np.vstack([head.coefficients, tail]), self.origin)
+
+    def dropped_before(self, time: float) -> 'PiecewiseReference':
+        """Without the pieces that end before `time` (keeps at least the last piece)."""
+        drop = int(min(np.searchsorted(self.breaks, time, side='right') - 1,
+                       len(self.coefficients) - 1))
+        if drop <= 0:
+            return self
+        return PiecewiseReference(self.breaks[drop:], self.coefficients[drop:], self.origin)
+
+
+def _pieces_from_phases(start: float, durations: ArrayLike, positions: ArrayLike,
+                        velocities: ArrayLike, accelerations: ArrayLike,
+                        jerks: ArrayLike) -> Tuple[list, list]:
+    """Constant-jerk phases (absolute start positions) -> breaks and coefficient rows."""
+    breaks, rows = [], []
+    time = start
+    for duration, p, v, a, j in zip(durations, positions, velocities, accelerations, jerks):
+        if duration <= 1e-12:
+            continue
+        breaks.append(time)
+        rows.append([p, v, a / 2.0, j / 6.0, 0.0, 0.0])
+        time += duration
+    breaks.append(time)
+    return breaks, rows
+
+
+def ruckig_reference(state: State, goal: float, max_velocity: float, max_acceleration: float,
+                     max_jerk: float, start_time: float = 0.0) -> PiecewiseReference:
+    """Time-optimal move from `state` to rest at `goal` (ruckig), stored exactly.
+
+    `max_jerk = inf` plans the acceleration-limited move (piecewise-constant acceleration).
+    Raises RuntimeError if ruckig finds no trajectory.
+    """
+    position, velocity, acceleration = (float(x) for x in state)
+    infinite_jerk = math.isinf(max_jerk)
+    if abs(goal - position) < 1e-12 and abs(velocity) < 1e-12 and abs(acceleration) < 1e-12:
+        return PiecewiseReference.at_rest(goal, start_time)
+    request = InputParameter(1)
+    request.current_position = [position]
+    request.current_velocity = [velocity]
+    request.current_acceleration = [0.0 if infinite_jerk else acceleration]
+    request.target_position = [float(goal)]
+    request.target_velocity = [0.0]
+    request.target_acceleration = [0.0]
+    request.max_velocity = [float(max_velocity)]
+    request.max_acceleration = [float(max_acceleration)]
+    request.max_jerk = [float(max_jerk)]
+    trajectory = Trajectory(1)
+    result = Ruckig(1).calculate(request, trajectory)
+    if result not in (Result.Working, Result.Finished):
+        raise RuntimeError(f'ruckig found no trajectory ({result}) from {state} to {goal}')
+    profile = trajectory.profiles[0][0]
+    phases = []
+    for part in (profile.brake, profile):
+        count = len(part.t)
+        accelerations = list(part.a)[:count]
+        jerks = [0.0] * count if infinite_jerk else list(part.j)[:count]
+        phases.append((list(part.t), list(part.p)[:count], list(part.v)[:count],
+                       accelerations, jerks))
+    breaks, rows = [], []
+    time = start_time
+    for durations, p, v, a, j in phases:
+        part_breaks, part_rows = _pieces_from_phases(time, durations, p, v, a, j)
+        if part_rows:
+            breaks = breaks[:-1] + part_breaks
+            rows += part_rows
+            time = part_breaks[-1]
+    if not rows:
+        return PiecewiseReference.at_rest(goal, start_time)
+    coefficients = np.array(rows)
+    coefficients[:, 0] -= position
+    # The final piece's end point is ruckig's target up to rounding; pin it exactly.
+    reference = PiecewiseReference(np.array(breaks), coefficients, position)
+    error = goal - reference.final_position
+    coefficients[-1, 0] += error
+    return PiecewiseReference(np.array(breaks), coefficients, position)
+
+
+def _boundary_polynomial(state: State, goal: float, duration: float,
+                         degree: int) -> np.ndarray:
+    """Ascending coefficients (relative to the start position) of the cubic or quintic that
+    leaves `state` and reaches `goal` at rest after `duration` (the cubic ignores the start
+    acceleration and the end acceleration)."""
+    p0, v0, a0 = state
+    distance, T = goal - p0, duration
+    if degree == 3:
+        c2 = (3.0 * distance - 2.0 * v0 * T) / T ** 2
+        c3 = (-2.0 * distance + v0 * T) / T ** 3
+        return np.array([0.0, v0, c2, c3, 0.0, 0.0])
+    c3 = (20.0 * distance - (12.0 * v0 + 3.0 * a0 * T) * T) / (2.0 * T ** 3)
+    c4 = (-30.0 * distance + (16.0 * v0 + 3.0 * a0 * T) * T) / (2.0 * T ** 4)
+    c5 = (12.0 * distance - (6.0 * v0 + a0 * T) * T) / (2.0 * T ** 5)
+    return np.array([0.0, v0, a0 / 2.0, c3, c4, c5])
+
+
+def _polynomial_peaks(coefficients: np.ndarray, duration: float) -> Tuple[float, float, float]:
+    """Peak |v|, |a|, |j| of one polynomial piece, from the roots of the next derivative."""
+    peaks = []
+    for order in (1, 2, 3):
+        derivative = coefficients @ _DERIVATIVE[order]
+        candidates = [0.0, duration]
+        slope = np.polynomial.polynomial.polyder(derivative)
+        if np.any(slope != 0.0):
+            roots = np.polynomial.polynomial.polyroots(np.trim_zeros(slope, 'b'))
+            candidates += [r.real for r in roots if abs(r.imag) < 1e-9 and 0 < r.real < duration]
+        peaks.append(float(np.max(np.abs(np.polynomial.polynomial.polyval(candidates,
+                                                                          derivative)))))
+    return tuple(peaks)
+
+
+def polynomial_reference(state: State, goal: float, limits: JointLimits, degree: int,
+                         start_time: float = 0.0) -> PiecewiseReference:
+    """Cubic (degree 3) or quintic (degree 5) move to rest at `goal`, shortest that holds the
+    limits. From rest the durations are closed forms (cubic: peak velocity 1.5 D/T, peak
+    acceleration 6 D/T^2; quintic: 15 D/(8 T), 10 D/(sqrt(3) T^2), peak jerk 60 D/T^3). From a
+    moving state the shortest feasible duration is found by bisection on exact peaks.
+
+    The cubic's acceleration jumps at both ends: its jerk is unbounded there and the jerk limit
+    is not honoured (only velocity and acceleration are).
+    """
+    if degree not in (3, 5):
+        raise ValueError(f'polynomial degree must be 3 or 5, got {degree}')
+    position, velocity, acceleration = (float(x) for x in state)
+    distance = abs(goal - position)
+    if distance < 1e-12 and abs(velocity) < 1e-12 and abs(acceleration) < 1e-12:
+        return PiecewiseReference.at_rest(goal, start_time)
+    vmax, amax, jmax = limits.as_tuple()
+
+    def feasible(duration: float) -> bool:
+        peaks = _polynomial_peaks(_boundary_polynomial(state, goal, duration, degree),
+                                  duration)
+        jerk_ok = degree == 3 or peaks[2] <= jmax * (1 + 1e-9)
+        return peaks[0] <= vmax * (1 + 1e-9) and peaks[1] <= amax * (1 + 1e-9) and jerk_ok
+
+    if abs(velocity) < 1e-12 and abs(acceleration) < 1e-12:
+        if degree == 3:
+            duration = max(1.5 * distance / vmax, math.sqrt(6.0 * distance / amax))
+        else:
+            duration = max(15.0 * distance / (8.0 * vmax),
+                           math.sqrt(10.0 * distance / (math.sqrt(3.0) * amax)),
+                           (60.0 * distance / jmax) ** (1.0 / 3.0))
+    else:
+        high = max(distance / vmax, abs(velocity) / amax, 1e-3)
+        for _ in range(60):
+            if feasible(high):
+                break
+            high *= 2.0
+        else:
+            raise RuntimeError(f'no {degree}-degree move from {state} to {goal} holds the limits')
+        low = 0.0
+        for _ in range(60):
+            middle = 0.5 * (low + high)
+            low, high = (low, middle) if feasible(middle) else (middle, high)
+        duration = high
+    coefficients = _boundary_polynomial(state, goal, duration, degree)
+    return PiecewiseReference(np.array([start_time, start_time + duration]),
+                              coefficients[None, :], position)

@@ -1,0 +1,199 @@
+"""The shaped motion: reference -> smoothing filter -> input shaper, evaluated exactly.
+
+    q*(t) = sum_i A_i (h * q)(t - t_i)
+
+q is a piecewise-polynomial reference (reference.py), h an optional smoothing kernel
+(smoothing.py: box or truncated exponential), (A_i, t_i) an input shaper (shapers.py). All three
+are linear and time-invariant, so a motion is replanned by replacing the FUTURE of the reference
+only, from the reference's own state, while the filters keep running over its history: the output
+stays continuous and every mode the chain cancels stays cancelled.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Iterator, Optional, Tuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .limits import JointLimits
+from .reference import PiecewiseReference, State, polynomial_reference, ruckig_reference
+from .shapers import Shaper, identity
+from .smoothing import SmoothingFilter
+
+LIMIT_TOLERANCE = 1e-6
+"""Relative tolerance on every limit check (velocity, acceleration, jerk, position)."""
+
+_DENSE_SAMPLES = 256
+_ONE_SIDED = 1e-9  # s, offset for one-sided limits at instants where a derivative jumps
+
+
+@dataclass(frozen=True)
+class ReferencePlanner:
+    """Plans reference motions of one family: 'ruckig' (jerk may be inf), 'cubic', 'quintic'."""
+
+    family: str
+    max_velocity: float
+    max_acceleration: float
+    max_jerk: float
+
+    def plan(self, state: State, goal: float, start_time: float) -> PiecewiseReference:
+        """Reference from `state` at `start_time` to rest at `goal`."""
+        if self.family == 'ruckig':
+            return ruckig_reference(state, goal, self.max_velocity, self.max_acceleration,
+                                    self.max_jerk, start_time)
+        degree = {'cubic': 3, 'quintic': 5}[self.family]
+        limits = JointLimits(self.max_velocity, self.max_acceleration, self.max_jerk)
+        return polynomial_reference(state, goal, limits, degree, start_time)
+
+    def gentler(self, output_jerk: float) -> Iterator['ReferencePlanner']:
+        """Fallback planners for a replan whose output would break the jerk limit.
+
+        First a jerk-limited reference (a positive unit-area filter cannot raise the jerk of a
+        reference above its own limit), then lower reference accelerations.
+        """
+        if self.family != 'ruckig':
+            return
+        jerk = min(self.max_jerk, output_jerk)
+        if jerk < self.max_jerk:
+            yield replace(self, max_jerk=jerk)
+        for scale in (0.5, 0.25, 0.125, 1.0 / 16, 1.0 / 64):
+            yield replace(self, max_acceleration=self.max_acceleration * scale, max_jerk=jerk)
+
+
+@dataclass(frozen=True)
+class ShapedMotion:
+    """One joint's commanded motion, exact at any time from `valid_from` on.
+
+    `limits` are the output's limits (checked on every replan); `planner` plans the reference.
+    Before `start_time` the motion rests at `start_position`, after `end_time` at `goal`.
+    """
+
+    reference: PiecewiseReference
+    planner: ReferencePlanner
+    limits: JointLimits
+    smoothing: Optional[SmoothingFilter] = None
+    shaper: Shaper = field(default_factory=identity)
+    start_time: float = 0.0
+    valid_from: float = -math.inf
+
+    @property
+    def span(self) -> float:
+        """How far back (s) the filter chain looks into the reference."""
+        return (self.smoothing.length if self.smoothing else 0.0) + self.shaper.duration
+
+    @property
+    def end_time(self) -> float:
+        """Instant (s) from which the motion rests at its goal."""
+        return self.reference.end_time + self.span
+
+    @property
+    def duration(self) -> float:
+        """end_time - start_time (s)."""
+        return self.end_time - self.start_time
+
+    @property
+    def goal(self) -> float:
+        """Final position."""
+        return self.reference.final_position
+
+    @property
+    def start_position(self) -> float:
+        """Position before the motion starts."""
+        return self.reference.first_position
+
+    def evaluate(self, times: ArrayLike) -> np.ndarray:
+        """Position, velocity, acceleration and jerk at `times` (s): shape (4, n)."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        shifted = (times[:, None] - self.shaper.times[None, :]).ravel()
+        if self.smoothing is not None:
+            base = self.smoothing.outputs(self.reference, shifted)
+        else:
+            base = self.reference.derivatives(shifted, 4)
+        return base.reshape(4, len(times), -1) @ self.shaper.amplitudes
+
+    def event_times(self) -> np.ndarray:
+        """Instants (s) where a derivative of the output may jump, sorted."""
+        delays = [0.0, self.smoothing.length] if self.smoothing else [0.0]
+        starts = (self.reference.breaks[:, None] + np.array(delays)[None, :]).ravel()
+        return np.unique((starts[:, None] + self.shaper.times[None, :]).ravel())
+
+    def peaks(self, since: float = -math.inf) -> Tuple[float, float, float, Tuple[float, float]]:
+        """Peak |v|, |a|, |j| and the position range, from `since` to the end.
+
+        Sampled at every event time (both one-sided limits) and on a dense uniform grid; the
+        jerk is inf where the acceleration jumps.
+        """
+        first = max(since, self.start_time, self.valid_from)
+        if first >= self.end_time:
+            return 0.0, 0.0, 0.0, (self.goal, self.goal)
+        events = self.event_times()
+        events = events[(events >= first) & (events <= self.end_time)]
+        grid = np.linspace(first, self.end_time, _DENSE_SAMPLES)
+        left, right = events - _ONE_SIDED, events + _ONE_SIDED
+        times = np.concatenate([grid, left[left >= first], right])
+        states = self.evaluate(times)
+        jerk = float(np.max(np.abs(states[3])))
+        inner = left >= first
+        jumps = self.evaluate(right[inner])[2] - self.evaluate(left[inner])[2]
+        if jumps.size and np.max(np.abs(jumps)) > 1e-6 * max(self.limits.max_acceleration,
+                                                             4 * _ONE_SIDED * jerk):
+            jerk = math.inf
+        return (float(np.max(np.abs(states[1]))), float(np.max(np.abs(states[2]))), jerk,
+                (float(np.min(states[0])), float(np.max(states[0]))))
+
+    def limit_violations(self, since: float = -math.inf) -> Tuple[str, ...]:
+        """Names of the limits the output breaks from `since` on (empty if none)."""
+        velocity, acceleration, jerk, (low, high) = self.peaks(since)
+        limits = self.limits
+        scale = 1.0 + LIMIT_TOLERANCE
+        broken = []
+        if velocity > limits.max_velocity * scale:
+            broken.append(f'velocity {velocity:.6g} > {limits.max_velocity:.6g}')
+        if acceleration > limits.max_acceleration * scale:
+            broken.append(f'acceleration {acceleration:.6g} > {limits.max_acceleration:.6g}')
+        if jerk > limits.max_jerk * scale:
+            broken.append(f'jerk {jerk:.6g} > {limits.max_jerk:.6g}')
+        margin = LIMIT_TOLERANCE * max(1.0, abs(low), abs(high))
+        if limits.min_position is not None and low < limits.min_position - margin:
+            broken.append(f'position {low:.6g} < {limits.min_position:.6g}')
+        if limits.max_position is not None and high > limits.max_position + margin:
+            broken.append(f'position {high:.6g} > {limits.max_position:.6g}')
+        return tuple(broken)
+
+    def replanned(self, time: float, goal: float) -> 'ShapedMotion':
+        """The same filter chain with a new goal from `time` (s) on; continuous output.
+
+        The reference's future is replanned from the reference's own state at `time`. If the
+        output would break a limit (a reversal swings the reference acceleration inside the
+        filter window), gentler references are tried; if none fits now, the change is made at
+        the earliest later instant where one does (at the latest once the motion has ended).
+        Raises ValueError for a goal outside the position bounds.
+        """
+        goal = float(goal)
+        self.limits.check_position(goal)
+        step = max(self.span, 1e-3) / 8.0
+        instant = max(time, self.valid_from)
+        while True:
+            candidate = self._try_replan(instant, goal, since=max(time, self.valid_from))
+            if candidate is not None:
+                return candidate
+            if instant > self.end_time:
+                raise RuntimeError(f'no replan to {goal} holds the limits')
+            instant += step
+
+    def _try_replan(self, time: float, goal: float, since: float) -> Optional['ShapedMotion']:
+        """Replan the reference at `time`; the result is valid from `since` <= `time`."""
+        state = self.reference.state(time)
+        history = self.reference.dropped_before(since - self.span)
+        planners = [self.planner, *self.planner.gentler(self.limits.max_jerk)]
+        for planner in planners:
+            try:
+                reference = history.followed_by(planner.plan(state, goal, time))
+            except RuntimeError:
+                continue
+            candidate = replace(self, reference=reference, valid_from=since)
+            if not candidate.limit_violations(since):
+                return candidate
+        return None
