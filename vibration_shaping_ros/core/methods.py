@@ -14,7 +14,8 @@ four profiles, every mode but the first for `jerk_limited` and `damped_jerk`.
 
 Jerk tuning (THEORY.md section 3): `jerk_limited` takes the smallest m for which the jerk limit
 holds at full acceleration; `damped_jerk` may also lower the reference acceleration to
-Jmax Tj / k and takes the faster of the two. Both check the exact peak jerk of the filtered
+Jmax Tj / k and takes the faster of the two. A planner with a fixed `periods` lowers the
+acceleration as far as that m needs. All check the exact peak jerk of the filtered
 motion, so short moves whose phases overlap still honour the limit.
 """
 from __future__ import annotations
@@ -65,12 +66,17 @@ class MotionPlanner:
     modes: Tuple[Mode, ...] = ()
     shaper: str = 'none'
     vtol: float = 0.05
+    periods: Optional[int] = None
+    """Smoothing length in damped periods of the first mode; None = tuned per move."""
 
     def __post_init__(self) -> None:
         parse_method(f'{self.profile}+{self.shaper}')
         object.__setattr__(self, 'modes', tuple(self.modes))
         if self.profile in SMOOTHED_PROFILES and not self.modes:
             raise ValueError(f'profile {self.profile} needs at least one mode')
+        if self.periods is not None and not (isinstance(self.periods, int)
+                                             and self.periods >= 1):
+            raise ValueError(f'periods must be a whole number >= 1, got {self.periods!r}')
         shaped_modes = self.modes[1:] if self.profile in SMOOTHED_PROFILES else self.modes
         object.__setattr__(self, '_shaper', shaper_for_modes(self.shaper, shaped_modes,
                                                              self.vtol))
@@ -138,16 +144,18 @@ class MotionPlanner:
         probe = SmoothingFilter.for_mode(mode, 1, damped)
         enough = 2.0 * probe.jerk_factor * limits.max_acceleration / (probe.length
                                                                        * limits.max_jerk)
-        for periods in range(1, max(1, math.ceil(enough)) + 2):
+        fixed = self.periods is not None
+        choices = [self.periods] if fixed else range(1, max(1, math.ceil(enough)) + 2)
+        for periods in choices:
             smoothing = SmoothingFilter.for_mode(mode, periods, damped)
             if best is not None and smoothing.length >= best.duration:
                 break
             acceleration = limits.max_acceleration
-            if damped:
+            if damped or fixed:
                 acceleration = min(acceleration,
                                    limits.max_jerk * smoothing.length / smoothing.jerk_factor)
             motion = self._fit_acceleration(smoothing, acceleration, start, goal, start_time,
-                                            lower=damped)
+                                            lower=damped or fixed)
             if motion is not None and (best is None or motion.duration < best.duration):
                 best = motion
                 if not damped:
