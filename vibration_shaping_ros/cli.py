@@ -1,17 +1,19 @@
-"""`vibration-shaping`: plan, compare and study vibration-cancelling moves without ROS.
+"""
+`vibration-shaping`: plan, compare and study vibration-cancelling moves without ROS.
 
 Subcommands: `plan` (sampled trajectory and summary), `compare` (settle time and residual
-vibration of several methods on one move, against a plant that may differ from the model).
+vibration of several methods on one move, against a plant that may differ from the model),
+`bench` (timings of the core and, with --ros, of the installed trajectory_generator node).
 Bad arguments print one line on standard error and exit with status 2.
 """
 from __future__ import annotations
 
 import argparse
 import csv
+from dataclasses import replace
 import json
 import math
 import sys
-from dataclasses import replace
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
@@ -59,8 +61,8 @@ def _limits(args: argparse.Namespace) -> JointLimits:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command-line parser of `vibration-shaping`."""
-    parser = _Parser(prog='vibration-shaping', description=__doc__.splitlines()[0])
+    """Build the command-line parser of `vibration-shaping`."""
+    parser = _Parser(prog='vibration-shaping', description=__doc__.strip().splitlines()[0])
     commands = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
 
     plan = commands.add_parser('plan', help='sample one move')
@@ -81,6 +83,19 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument('--methods', default=','.join(DEFAULT_METHODS),
                          help='comma-separated methods (default: all)')
     compare.add_argument('--json', action='store_true', help='JSON list instead of a table')
+
+    bench = commands.add_parser('bench', help='benchmarks of the core (and the ROS node)')
+    bench.add_argument('--json', action='store_true', help='the figures as JSON')
+    bench.add_argument('--quick', action='store_true',
+                       help='short runs (a smoke test; --ros streams for 3 s)')
+    bench.add_argument('--ros', action='store_true',
+                       help='also benchmark the installed trajectory_generator over DDS')
+    bench.add_argument('--seconds', type=float, metavar='S',
+                       help='length of the --ros moving stream (default 30, --quick 3)')
+    bench.add_argument('--goals', type=int, metavar='N',
+                       help='goals of the --ros latency benchmark (default 50, --quick 10)')
+    bench.add_argument('--method', default=None,
+                       help='--ros node profile+shaper (default damped_jerk+zv)')
     return parser
 
 
@@ -94,7 +109,7 @@ def _summary(planner: MotionPlanner, motion, samples: np.ndarray) -> Dict[str, o
 
 
 def _violations(limits: JointLimits, motion) -> bool:
-    """True if the motion breaks the joint's real limits (jerk included)."""
+    """Return True if the motion breaks the joint's real limits (jerk included)."""
     return bool(replace(motion, limits=limits).limit_violations())
 
 
@@ -179,7 +194,22 @@ def run_compare(args: argparse.Namespace, out) -> None:
         out.write(_format_table(rows))
 
 
-COMMANDS = {'plan': run_plan, 'compare': run_compare}
+def run_bench(args: argparse.Namespace, out) -> None:
+    """`bench`: timings of planning, sampling, replanning, the simulator (and the node)."""
+    from . import bench
+
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds >= 1.0):
+        raise UsageError(f'--seconds must be finite and >= 1, got {args.seconds}')
+    if args.goals is not None and args.goals < 1:
+        raise UsageError(f'--goals must be >= 1, got {args.goals}')
+    method = args.method or bench.DEFAULT_ROS_METHOD
+    MotionPlanner.from_method(method, JointLimits(1.0, 1.0, 1.0), [Mode(1.0, 0.0)])
+    report = bench.run(quick=args.quick, ros=args.ros, seconds=args.seconds, goals=args.goals,
+                       method=method, log=lambda text: sys.stderr.write(f'bench: {text}\n'))
+    bench.write_report(report, out, args.json)
+
+
+COMMANDS = {'plan': run_plan, 'compare': run_compare, 'bench': run_bench}
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

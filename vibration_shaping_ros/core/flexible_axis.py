@@ -58,6 +58,30 @@ def _hermite_input_map(h: float) -> np.ndarray:
     return np.vstack([u0, u1, u2, u3])
 
 
+def _augmented_matrix(a: np.ndarray, b: np.ndarray, h: float) -> np.ndarray:
+    """Augmented matrix times h of x' = A x + B u: x, then the cubic input in normalised time."""
+    n = a.shape[0]
+    mat = np.zeros((n + _POLY_ORDER, n + _POLY_ORDER))
+    mat[:n, :n] = a * h
+    mat[:n, n] = b * h
+    for i in range(_POLY_ORDER - 1):
+        mat[n + i, n + i + 1] = 1.0
+    return mat
+
+
+def hermite_step_matrices(a: ArrayLike, b: ArrayLike, h: float) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Exact step of any linear system x' = A x + B q0'' over one quintic Hermite interval.
+
+    Returns (Phi (n, n), G (n, 5)) with x(t + h) = Phi x(t) + G (v0, a0, p1 - p0, v1, a1).
+    """
+    a = np.asarray(a, dtype=float)
+    n = a.shape[0]
+    full = expm(_augmented_matrix(a, np.asarray(b, dtype=float).reshape(n), h))
+    return (np.ascontiguousarray(full[:n, :n]),
+            np.ascontiguousarray(full[:n, n:] @ _hermite_input_map(h)))
+
+
 def _step_data(s0: Sample, s1: Sample) -> np.ndarray:
     """Vector d = (v0, a0, p1 - p0, v1, a1) of one interval."""
     return np.array([s0[1], s0[2], s1[0] - s0[0], s1[1], s1[2]], dtype=float)
@@ -288,13 +312,7 @@ class FlexibleAxis:
     # ----------------------------------------------------------------- exact step
     def _augmented(self, h: float) -> np.ndarray:
         """Augmented matrix times h: x, then the cubic input in normalised time."""
-        n = self.order
-        mat = np.zeros((n + _POLY_ORDER, n + _POLY_ORDER))
-        mat[:n, :n] = self._a * h
-        mat[:n, n] = self._b * h
-        for i in range(_POLY_ORDER - 1):
-            mat[n + i, n + i + 1] = 1.0
-        return mat
+        return _augmented_matrix(self._a, self._b, h)
 
     def step_matrices(self, h: float) -> Tuple[np.ndarray, np.ndarray]:
         """
@@ -310,10 +328,7 @@ class FlexibleAxis:
         if cached is not None:
             self._cache.move_to_end(key)
             return cached
-        n = self.order
-        full = expm(self._augmented(h))
-        phi = np.ascontiguousarray(full[:n, :n])
-        gain = np.ascontiguousarray(full[:n, n:] @ _hermite_input_map(h))
+        phi, gain = hermite_step_matrices(self._a, self._b, h)
         if key > 0:
             self._cache[key] = (phi, gain)
             if len(self._cache) > self._cache_size:

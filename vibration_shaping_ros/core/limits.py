@@ -1,11 +1,12 @@
-"""Vibration modes and kinematic limits of one joint, validated on construction.
+"""
+Vibration modes and kinematic limits of one joint, validated on construction.
 
 Units: frequencies in Hz, positions in the joint's unit (m or rad), time in s.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Optional, Sequence, Tuple
 
 
@@ -58,7 +59,7 @@ class Mode:
         return 2.0 * math.pi / self.damped_omega
 
     def scaled(self, factor: float) -> 'Mode':
-        """The same mode with its frequency multiplied by `factor` (model-error studies)."""
+        """Return the same mode with its frequency multiplied by `factor` (model-error studies)."""
         return Mode(self.frequency_hz * factor, self.damping)
 
     @classmethod
@@ -72,7 +73,8 @@ class Mode:
 
 @dataclass(frozen=True)
 class JointLimits:
-    """Kinematic limits of one joint; all magnitudes, symmetric about zero.
+    """
+    Kinematic limits of one joint; all magnitudes, symmetric about zero.
 
     `max_jerk` may be math.inf for acceleration-limited planning; velocity and acceleration
     limits must be finite. Position bounds are optional (None = unbounded).

@@ -1,4 +1,5 @@
-"""Methods: a profile (reference family + smoothing filter) and an input shaper, as one planner.
+"""
+Methods: a profile (reference family + smoothing filter) and an input shaper, as one planner.
 
 | profile        | reference                          | smoothing filter                  |
 |----------------|------------------------------------|-----------------------------------|
@@ -20,14 +21,14 @@ motion, so short moves whose phases overlap still honour the limit.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
+import math
 from typing import Optional, Sequence, Tuple
 
 from .limits import JointLimits, Mode
 from .reference import PiecewiseReference
 from .shaped_motion import LIMIT_TOLERANCE, ReferencePlanner, ShapedMotion
-from .shapers import SHAPER_NAMES, shaper_for_modes
+from .shapers import shaper_for_modes, SHAPER_NAMES
 from .smoothing import SmoothingFilter
 
 PROFILES = ('cubic', 'quintic', 'trapezoid', 'ruckig', 'jerk_limited', 'damped_jerk')
@@ -53,7 +54,8 @@ def parse_method(text: str) -> Tuple[str, str]:
 
 @dataclass(frozen=True)
 class MotionPlanner:
-    """Plans rest-to-rest motions of one joint with one method.
+    """
+    Plans rest-to-rest motions of one joint with one method.
 
     Guarantees (checked by the tests): the motion starts and ends at rest, ends exactly at the
     goal, and never exceeds the velocity, acceleration and position limits; the jerk limit holds
@@ -103,13 +105,13 @@ class MotionPlanner:
         return text
 
     def hold(self, position: float, time: float) -> ShapedMotion:
-        """A motion resting at `position` from `time` on."""
+        """Return a motion resting at `position` from `time` on."""
         return ShapedMotion(PiecewiseReference.at_rest(position, time),
                             self._reference_planner(self.limits.max_acceleration), self.limits,
                             start_time=time)
 
     def plan(self, start: float, goal: float, start_time: float = 0.0) -> ShapedMotion:
-        """The rest-to-rest motion from `start` to `goal` beginning at `start_time` (s)."""
+        """Plan the rest-to-rest motion from `start` to `goal` beginning at `start_time` (s)."""
         start, goal = float(start), float(goal)
         self.limits.check_position(start)
         self.limits.check_position(goal)
@@ -142,8 +144,8 @@ class MotionPlanner:
         best: Optional[ShapedMotion] = None
         # |jerk| <= 2 k A / Tj always, so this many periods always suffice at full acceleration.
         probe = SmoothingFilter.for_mode(mode, 1, damped)
-        enough = 2.0 * probe.jerk_factor * limits.max_acceleration / (probe.length
-                                                                       * limits.max_jerk)
+        enough = (2.0 * probe.jerk_factor * limits.max_acceleration
+                  / (probe.length * limits.max_jerk))
         fixed = self.periods is not None
         choices = [self.periods] if fixed else range(1, max(1, math.ceil(enough)) + 2)
         for periods in choices:
@@ -168,19 +170,37 @@ class MotionPlanner:
     def _fit_acceleration(self, smoothing: SmoothingFilter, acceleration: float, start: float,
                           goal: float, start_time: float,
                           lower: bool) -> Optional[ShapedMotion]:
-        """The motion at `acceleration`, or (if `lower`) at the largest lower one whose exact
-        peak jerk holds the limit (phases overlap on short moves)."""
+        """
+        Return the motion at `acceleration`, or (if `lower`) at the largest lower one that fits.
+
+        A lower acceleration fits when the exact peak jerk of its motion holds the limit (phases
+        overlap on short moves).
+        """
         limit = self.limits.max_jerk * (1.0 + LIMIT_TOLERANCE)
+        rejected = None
         for _ in range(40):
             motion = self._motion(self._reference_planner(acceleration), smoothing, start, goal,
                                   start_time)
             jerk = motion.peaks()[2]
             if jerk <= limit:
-                return motion
-            if not lower:
+                break
+            if not lower or not math.isfinite(jerk):
                 return None
+            rejected = acceleration
             acceleration *= min(0.95, self.limits.max_jerk / jerk)
-        return None
+        else:
+            return None
+        # The steps above undershoot the largest acceleration that fits: bisect back up.
+        low, high = acceleration, rejected
+        while high is not None and high - low > 1e-4 * high:
+            middle = 0.5 * (low + high)
+            candidate = self._motion(self._reference_planner(middle), smoothing, start, goal,
+                                     start_time)
+            if candidate.peaks()[2] <= limit:
+                low, motion = middle, candidate
+            else:
+                high = middle
+        return motion
 
 
 def plan(method: str, start: float, goal: float, limits: JointLimits, modes: Sequence[Mode],

@@ -299,17 +299,27 @@ def settle_time(axis: FlexibleAxis, motion: Motion, tolerance: float,
                    tolerance, require_arrival)
 
 
+def settle_delay(axis: FlexibleAxis, state: np.ndarray, tolerance: float) -> float:
+    """
+    Delay (s) after the actuator comes to rest in `state` until |e| <= tolerance for good.
+
+    0 if |e| never exceeds the tolerance in the free decay, inf if undamped modes keep an
+    envelope of at least `tolerance`.
+    """
+    horizon = _bound_horizon(axis, state, tolerance)
+    if horizon == 0.0 or math.isinf(horizon):
+        return horizon
+    found = _last_crossing_free(axis, state, tolerance, horizon)
+    return 0.0 if found is None else found
+
+
 def _settle(axis: FlexibleAxis, start: float, response: MotionResponse, tolerance: float,
             require_arrival: bool) -> float:
     """Settle time (s) of a simulated response from `start` (s)."""
     end = response.end_time
-    horizon = _bound_horizon(axis, response.end_state, tolerance)
-    if math.isinf(horizon):
-        return math.inf
-    if horizon > 0.0:
-        found = _last_crossing_free(axis, response.end_state, tolerance, horizon)
-        if found is not None:
-            return end + found - start
+    delay = settle_delay(axis, response.end_state, tolerance)
+    if delay > 0.0:
+        return end + delay - start
     if require_arrival:
         return end - start
     crossing = _last_crossing_motion(axis, response, tolerance)

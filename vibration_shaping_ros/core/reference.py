@@ -1,4 +1,5 @@
-"""Reference motions: piecewise polynomials in time that already honour the kinematic limits.
+"""
+Reference motions: piecewise polynomials in time that already honour the kinematic limits.
 
 A reference is the first stage of every method (reference -> smoothing filter -> shaper ->
 samples). It is stored exactly, as position polynomials on consecutive time intervals, so the
@@ -14,13 +15,13 @@ Families planned here:
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import Tuple
+import math
+from typing import Optional, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
-from ruckig import InputParameter, Result, Ruckig, Trajectory
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from .limits import JointLimits
 
@@ -40,23 +41,31 @@ _POWERS = np.arange(DEGREE + 1)
 
 
 def derivatives_at(coefficients: np.ndarray, local: np.ndarray, orders: int) -> np.ndarray:
-    """Derivatives 0..orders-1 of polynomials with ascending `coefficients` (..., DEGREE + 1)
-    at `local` (same leading shape): shape (orders, ...)."""
+    """
+    Evaluate derivatives 0..orders-1 of polynomials at `local`.
+
+    `coefficients` (..., DEGREE + 1) are ascending; `local` has the same leading shape. The
+    result has shape (orders, ...).
+    """
     powers = local[..., None] ** _POWERS
     return np.einsum('...i,kij,...j->k...', coefficients, _DERIVATIVE[:orders], powers)
 
 
 @dataclass(frozen=True)
 class PiecewiseReference:
-    """Position q(t) = origin + sum_i c[j, i] (t - breaks[j])^i on [breaks[j], breaks[j+1]].
+    """
+    Position q(t) = origin + sum_i c[j, i] (t - breaks[j])^i on [breaks[j], breaks[j+1]].
 
     `breaks` are absolute times (s), strictly increasing; `coefficients` has shape
     (len(breaks) - 1, DEGREE + 1), ascending powers, positions relative to `origin`.
+    `final`, if given, is the exact position from the last break on (the goal; the last
+    polynomial reaches it only up to rounding).
     """
 
     breaks: np.ndarray
     coefficients: np.ndarray
     origin: float = 0.0
+    final: Optional[float] = None
 
     def __post_init__(self) -> None:
         breaks = np.asarray(self.breaks, dtype=float)
@@ -67,13 +76,18 @@ class PiecewiseReference:
             raise ValueError('reference breaks and coefficients must be finite')
         if np.any(np.diff(breaks) <= 0.0):
             raise ValueError('reference breaks must increase strictly')
+        if self.final is not None:
+            if not math.isfinite(self.final):
+                raise ValueError('reference final position must be finite')
+            object.__setattr__(self, 'final', float(self.final))
         object.__setattr__(self, 'breaks', breaks)
         object.__setattr__(self, 'coefficients', coefficients)
 
     @classmethod
     def at_rest(cls, position: float, time: float) -> 'PiecewiseReference':
-        """A reference resting at `position`, with one short constant piece from `time`."""
-        return cls(np.array([time, time + 1e-3]), np.zeros((1, DEGREE + 1)), float(position))
+        """Return a reference resting at `position`, with one short constant piece from `time`."""
+        return cls(np.array([time, time + 1e-3]), np.zeros((1, DEGREE + 1)), float(position),
+                   float(position))
 
     @property
     def start_time(self) -> float:
@@ -88,6 +102,8 @@ class PiecewiseReference:
     @property
     def final_position(self) -> float:
         """Position after the last break."""
+        if self.final is not None:
+            return self.final
         width = self.breaks[-1] - self.breaks[-2]
         return self.origin + float(np.polynomial.polynomial.polyval(width,
                                                                     self.coefficients[-1]))
@@ -98,11 +114,19 @@ class PiecewiseReference:
         return self.origin + float(self.coefficients[0, 0])
 
     def evaluate(self, times: ArrayLike, order: int = 0) -> np.ndarray:
-        """The `order`-th derivative (0..DEGREE) at `times` (s), exact; rest outside the breaks."""
+        """
+        Return the `order`-th derivative (0..DEGREE) at `times` (s), exact.
+
+        The reference is at rest outside the breaks.
+        """
         return self.derivatives(times, order + 1)[order]
 
     def derivatives(self, times: ArrayLike, orders: int = 4) -> np.ndarray:
-        """Derivatives 0..orders-1 at `times` (s): shape (orders, n); rest outside the breaks."""
+        """
+        Return derivatives 0..orders-1 at `times` (s): shape (orders, n).
+
+        The reference is at rest outside the breaks.
+        """
         times = np.asarray(times, dtype=float)
         index = np.clip(np.searchsorted(self.breaks, times, side='right') - 1,
                         0, len(self.coefficients) - 1)
@@ -111,6 +135,8 @@ class PiecewiseReference:
         outside = (times < self.breaks[0]) | (times > self.breaks[-1])
         values[1:] = np.where(outside, 0.0, values[1:])
         values[0] += self.origin
+        if self.final is not None:
+            values[0] = np.where(times >= self.breaks[-1], self.final, values[0])
         return values
 
     def state(self, time: float) -> State:
@@ -118,28 +144,38 @@ class PiecewiseReference:
         return tuple(float(self.evaluate(time, k)) for k in range(3))
 
     def truncated_before(self, time: float) -> 'PiecewiseReference':
-        """Pieces up to `time` (the last one cut there, or a resting piece added after the end);
-        `time` must exceed the first break."""
+        """
+        Return the pieces up to `time`.
+
+        The last piece is cut there, or a resting piece is added after the end; `time` must
+        exceed the first break.
+        """
         if time <= self.breaks[0]:
             raise ValueError(f'cannot truncate at {time} before the first break {self.breaks[0]}')
         if time > self.breaks[-1]:
             rest = np.eye(1, DEGREE + 1) * (self.final_position - self.origin)
             return PiecewiseReference(np.append(self.breaks, time),
-                                      np.vstack([self.coefficients, rest]), self.origin)
+                                      np.vstack([self.coefficients, rest]), self.origin,
+                                      self.final)
         keep = int(np.searchsorted(self.breaks, time, side='left'))
         return PiecewiseReference(np.append(self.breaks[:keep], time),
                                   self.coefficients[:keep], self.origin)
 
     def followed_by(self, other: 'PiecewiseReference') -> 'PiecewiseReference':
-        """This reference up to `other.start_time`, then `other` (re-expressed on our origin)."""
+        """
+        Return this reference up to `other.start_time`, then `other`.
+
+        `other` is re-expressed on our origin.
+        """
         head = self.truncated_before(other.start_time) if other.start_time > self.start_time \
             else None
         tail = other.coefficients.copy()
         tail[:, 0] += other.origin - self.origin
         if head is None:
-            return PiecewiseReference(other.breaks, tail, self.origin)
+            return PiecewiseReference(other.breaks, tail, self.origin, other.final)
         return PiecewiseReference(np.concatenate([head.breaks, other.breaks[1:]]),
-                                  np.vstack([head.coefficients, tail]), self.origin)
+                                  np.vstack([head.coefficients, tail]), self.origin,
+                                  other.final)
 
     def dropped_before(self, time: float) -> 'PiecewiseReference':
         """Without the pieces that end before `time` (keeps at least the last piece)."""
@@ -147,7 +183,8 @@ class PiecewiseReference:
                        len(self.coefficients) - 1))
         if drop <= 0:
             return self
-        return PiecewiseReference(self.breaks[drop:], self.coefficients[drop:], self.origin)
+        return PiecewiseReference(self.breaks[drop:], self.coefficients[drop:], self.origin,
+                                  self.final)
 
 
 def _pieces_from_phases(start: float, durations: ArrayLike, positions: ArrayLike,
@@ -168,7 +205,8 @@ def _pieces_from_phases(start: float, durations: ArrayLike, positions: ArrayLike
 
 def ruckig_reference(state: State, goal: float, max_velocity: float, max_acceleration: float,
                      max_jerk: float, start_time: float = 0.0) -> PiecewiseReference:
-    """Time-optimal move from `state` to rest at `goal` (ruckig), stored exactly.
+    """
+    Plan the time-optimal move from `state` to rest at `goal` (ruckig), stored exactly.
 
     `max_jerk = inf` plans the acceleration-limited move (piecewise-constant acceleration).
     Raises RuntimeError if ruckig finds no trajectory.
@@ -188,7 +226,11 @@ def ruckig_reference(state: State, goal: float, max_velocity: float, max_acceler
     request.max_acceleration = [float(max_acceleration)]
     request.max_jerk = [float(max_jerk)]
     trajectory = Trajectory(1)
-    result = Ruckig(1).calculate(request, trajectory)
+    try:
+        result = Ruckig(1).calculate(request, trajectory)
+    except RuckigError as error:
+        raise RuntimeError(f'ruckig rejected the move from {state} to {goal}: '
+                           f'{str(error).strip()}') from None
     if result not in (Result.Working, Result.Finished):
         raise RuntimeError(f'ruckig found no trajectory ({result}) from {state} to {goal}')
     profile = trajectory.profiles[0][0]
@@ -211,18 +253,23 @@ def ruckig_reference(state: State, goal: float, max_velocity: float, max_acceler
         return PiecewiseReference.at_rest(goal, start_time)
     coefficients = np.array(rows)
     coefficients[:, 0] -= position
-    # The final piece's end point is ruckig's target up to rounding; pin it exactly.
+    # The final piece's end point is ruckig's target up to rounding; pin it (and, exactly, the
+    # position from the end on).
     reference = PiecewiseReference(np.array(breaks), coefficients, position)
     error = goal - reference.final_position
     coefficients[-1, 0] += error
-    return PiecewiseReference(np.array(breaks), coefficients, position)
+    return PiecewiseReference(np.array(breaks), coefficients, position, float(goal))
 
 
 def _boundary_polynomial(state: State, goal: float, duration: float,
                          degree: int) -> np.ndarray:
-    """Ascending coefficients (relative to the start position) of the cubic or quintic that
-    leaves `state` and reaches `goal` at rest after `duration` (the cubic ignores the start
-    acceleration and the end acceleration)."""
+    """
+    Return the ascending coefficients of the cubic or quintic from `state` to rest at `goal`.
+
+    Coefficients are relative to the start position; the polynomial leaves `state` and reaches
+    `goal` at rest after `duration` (the cubic ignores the start acceleration and the end
+    acceleration).
+    """
     p0, v0, a0 = state
     distance, T = goal - p0, duration
     if degree == 3:
@@ -252,10 +299,13 @@ def _polynomial_peaks(coefficients: np.ndarray, duration: float) -> Tuple[float,
 
 def polynomial_reference(state: State, goal: float, limits: JointLimits, degree: int,
                          start_time: float = 0.0) -> PiecewiseReference:
-    """Cubic (degree 3) or quintic (degree 5) move to rest at `goal`, shortest that holds the
-    limits. From rest the durations are closed forms (cubic: peak velocity 1.5 D/T, peak
-    acceleration 6 D/T^2; quintic: 15 D/(8 T), 10 D/(sqrt(3) T^2), peak jerk 60 D/T^3). From a
-    moving state the shortest feasible duration is found by bisection on exact peaks.
+    """
+    Plan the cubic (degree 3) or quintic (degree 5) move to rest at `goal`.
+
+    The move is the shortest that holds the limits. From rest the durations are closed forms
+    (cubic: peak velocity 1.5 D/T, peak acceleration 6 D/T^2; quintic: 15 D/(8 T),
+    10 D/(sqrt(3) T^2), peak jerk 60 D/T^3). From a moving state the shortest feasible duration
+    is found by bisection on exact peaks.
 
     The cubic's acceleration jumps at both ends: its jerk is unbounded there and the jerk limit
     is not honoured (only velocity and acceleration are).
@@ -296,4 +346,4 @@ def polynomial_reference(state: State, goal: float, limits: JointLimits, degree:
         duration = high
     coefficients = _boundary_polynomial(state, goal, duration, degree)
     return PiecewiseReference(np.array([start_time, start_time + duration]),
-                              coefficients[None, :], position)
+                              coefficients[None, :], position, float(goal))

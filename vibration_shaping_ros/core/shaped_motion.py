@@ -1,4 +1,5 @@
-"""The shaped motion: reference -> smoothing filter -> input shaper, evaluated exactly.
+"""
+The shaped motion: reference -> smoothing filter -> input shaper, evaluated exactly.
 
     q*(t) = sum_i A_i (h * q)(t - t_i)
 
@@ -10,16 +11,16 @@ stays continuous and every mode the chain cancels stays cancelled.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
+import math
 from typing import Iterator, Optional, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from .limits import JointLimits
-from .reference import PiecewiseReference, State, polynomial_reference, ruckig_reference
-from .shapers import Shaper, identity
+from .reference import PiecewiseReference, polynomial_reference, ruckig_reference, State
+from .shapers import identity, Shaper
 from .smoothing import SmoothingFilter
 
 LIMIT_TOLERANCE = 1e-6
@@ -39,7 +40,7 @@ class ReferencePlanner:
     max_jerk: float
 
     def plan(self, state: State, goal: float, start_time: float) -> PiecewiseReference:
-        """Reference from `state` at `start_time` to rest at `goal`."""
+        """Plan the reference from `state` at `start_time` to rest at `goal`."""
         if self.family == 'ruckig':
             return ruckig_reference(state, goal, self.max_velocity, self.max_acceleration,
                                     self.max_jerk, start_time)
@@ -48,7 +49,8 @@ class ReferencePlanner:
         return polynomial_reference(state, goal, limits, degree, start_time)
 
     def gentler(self, output_jerk: float) -> Iterator['ReferencePlanner']:
-        """Fallback planners for a replan whose output would break the jerk limit.
+        """
+        Yield fallback planners for a replan whose output would break the jerk limit.
 
         First a jerk-limited reference (a positive unit-area filter cannot raise the jerk of a
         reference above its own limit), then lower reference accelerations.
@@ -64,7 +66,8 @@ class ReferencePlanner:
 
 @dataclass(frozen=True)
 class ShapedMotion:
-    """One joint's commanded motion, exact at any time from `valid_from` on.
+    """
+    One joint's commanded motion, exact at any time from `valid_from` on.
 
     `limits` are the output's limits (checked on every replan); `planner` plans the reference.
     Before `start_time` the motion rests at `start_position`, after `end_time` at `goal`.
@@ -95,7 +98,7 @@ class ShapedMotion:
 
     @property
     def goal(self) -> float:
-        """Final position."""
+        """Return the final position."""
         return self.reference.final_position
 
     @property
@@ -111,7 +114,12 @@ class ShapedMotion:
             base = self.smoothing.outputs(self.reference, shifted)
         else:
             base = self.reference.derivatives(shifted, 4)
-        return base.reshape(4, len(times), -1) @ self.shaper.amplitudes
+        values = base.reshape(4, len(times), -1) @ self.shaper.amplitudes
+        # At rest exactly at the goal from the end on (the filters reach it up to rounding).
+        after = times >= self.end_time
+        values[0] = np.where(after, self.goal, values[0])
+        values[1:] = np.where(after, 0.0, values[1:])
+        return values
 
     def event_times(self) -> np.ndarray:
         """Instants (s) where a derivative of the output may jump, sorted."""
@@ -120,7 +128,8 @@ class ShapedMotion:
         return np.unique((starts[:, None] + self.shaper.times[None, :]).ravel())
 
     def peaks(self, since: float = -math.inf) -> Tuple[float, float, float, Tuple[float, float]]:
-        """Peak |v|, |a|, |j| and the position range, from `since` to the end.
+        """
+        Return peak |v|, |a|, |j| and the position range, from `since` to the end.
 
         Sampled at every event time (both one-sided limits) and on a dense uniform grid; the
         jerk is inf where the acceleration jumps.
@@ -137,8 +146,10 @@ class ShapedMotion:
         jerk = float(np.max(np.abs(states[3])))
         inner = left >= first
         jumps = self.evaluate(right[inner])[2] - self.evaluate(left[inner])[2]
-        if jumps.size and np.max(np.abs(jumps)) > 1e-6 * max(self.limits.max_acceleration,
-                                                             4 * _ONE_SIDED * jerk):
+        # A finite jerk moves the acceleration by at most 2 _ONE_SIDED jerk across an event;
+        # anything beyond that (and rounding) is a jump, however small the motion.
+        allowed = 1e-6 * float(np.max(np.abs(states[2]))) + 4 * _ONE_SIDED * jerk
+        if jumps.size and np.max(np.abs(jumps)) > allowed:
             jerk = math.inf
         return (float(np.max(np.abs(states[1]))), float(np.max(np.abs(states[2]))), jerk,
                 (float(np.min(states[0])), float(np.max(states[0]))))
@@ -163,7 +174,8 @@ class ShapedMotion:
         return tuple(broken)
 
     def replanned(self, time: float, goal: float) -> 'ShapedMotion':
-        """The same filter chain with a new goal from `time` (s) on; continuous output.
+        """
+        Return the same filter chain with a new goal from `time` (s) on; continuous output.
 
         The reference's future is replanned from the reference's own state at `time`. If the
         output would break a limit (a reversal swings the reference acceleration inside the

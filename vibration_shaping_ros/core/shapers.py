@@ -1,4 +1,5 @@
-"""Input shapers: impulse sequences (amplitudes, times) that cancel vibration modes.
+"""
+Input shapers: impulse sequences (amplitudes, times) that cancel vibration modes.
 
 A shaper is applied by convolution with a reference motion, q*(t) = sum A_i q(t - t_i). Times
 are in s, frequencies in Hz, damping is a ratio 0 <= z < 1. Amplitudes always sum to 1, times are
@@ -75,7 +76,8 @@ def _check_vtol(vtol: float) -> float:
 
 @dataclass(frozen=True, eq=False)
 class Shaper:
-    """Impulse sequence: `amplitudes` (sum 1) at `times` (s, sorted, first 0).
+    """
+    Impulse sequence: `amplitudes` (sum 1) at `times` (s, sorted, first 0).
 
     The arrays are read-only copies. Use `custom()` to build one from unsorted or unnormalised
     data.
@@ -125,11 +127,12 @@ class Shaper:
 
     @property
     def is_positive(self) -> bool:
-        """True if no amplitude is negative (then shaping never raises |v|, |a|, |j|)."""
+        """Return True if no amplitude is negative (then shaping never raises |v|, |a|, |j|)."""
         return bool(np.all(self.amplitudes >= 0.0))
 
     def convolve(self, other: 'Shaper') -> 'Shaper':
-        """Return the cascade of both shapers: times add, amplitudes multiply.
+        """
+        Return the cascade of both shapers: times add, amplitudes multiply.
 
         Impulses closer than MERGE_TOLERANCE_S are merged (amplitudes added).
         """
@@ -144,7 +147,8 @@ class Shaper:
         return Shaper(merged / merged.sum(), times[starts])
 
     def residual_vibration(self, frequency_hz: ArrayOrFloat, damping: float) -> ArrayOrFloat:
-        """Residual vibration V (fraction, 1 = unshaped) for modes (frequency_hz, damping).
+        """
+        Return the residual vibration V (fraction, 1 = unshaped) for modes (frequency_hz, damping).
 
         Vectorised over `frequency_hz` (Hz, >= 0); returns a float for a scalar frequency. Uses
         the damped frequency of the evaluated mode and the factor e^{-z w t_n}.
@@ -160,12 +164,14 @@ class Shaper:
         return float(value) if value.ndim == 0 else value
 
     def insensitivity(self, vtol: float, design_frequency_hz: float, damping: float) -> float:
-        """Width of the contiguous band around the design frequency where V <= vtol, over it.
+        """
+        Return the width of the contiguous band where V <= vtol, over the design frequency.
 
-        The band edges are bracketed by an outward scan on a fine frequency grid and refined by
-        Brent's method. Returns 0 if V > vtol at the design frequency, and math.inf if V stays
-        <= vtol at all higher frequencies (possible for damping > 0 when the last impulse is
-        smaller than vtol) or up to the scan limit of 1000 times the design frequency.
+        The band is the one around the design frequency. Its edges are bracketed by an outward
+        scan on a fine frequency grid and refined by Brent's method. Returns 0 if V > vtol at
+        the design frequency, and math.inf if V stays <= vtol at all higher frequencies
+        (possible for damping > 0 when the last impulse is smaller than vtol) or up to the scan
+        limit of 1000 times the design frequency.
         """
         vtol = float(vtol)
         if not math.isfinite(vtol) or vtol <= 0.0:
@@ -209,7 +215,8 @@ class Shaper:
     @staticmethod
     def _band_edge(excess: Callable[[ArrayOrFloat], ArrayOrFloat], start: float, step: float,
                    stop: float) -> float:
-        """First frequency where excess() = V - vtol rises above 0, from `start` to `stop`.
+        """
+        Return the first frequency where excess() = V - vtol rises above 0, from `start` to `stop`.
 
         Grid points with excess() <= _BAND_TOLERANCE count as inside (humps designed to touch
         vtol). Returns `stop` if there is no crossing going down, math.inf going up.
@@ -317,7 +324,10 @@ _DAMPING_STEP = 0.01  # continuation step in z for the damped EI solve
 
 def _phasor(amplitudes: np.ndarray, taus: np.ndarray, z: float,
             ratio: float) -> Tuple[complex, complex]:
-    """Normalised residual phasor P (|P| = V) and dP/d ratio at frequency ratio w / w_design.
+    """
+    Return the normalised residual phasor P (|P| = V) and dP/d ratio.
+
+    Both are evaluated at frequency ratio w / w_design.
 
     Times `taus` are in units of 1 / w_design (rad).
     """
@@ -327,7 +337,8 @@ def _phasor(amplitudes: np.ndarray, taus: np.ndarray, z: float,
 
 
 def _features(count: int) -> List[str]:
-    """Ordered extrema of V over frequency: zero, hump, zero, ... (2 n - 3 for n impulses).
+    """
+    Return the ordered extrema of V over frequency: zero, hump, zero, ... (2 n - 3 for n impulses).
 
     The middle one sits at the design frequency: a hump (V = vtol) for EI and 3-hump EI, a zero
     for 2-hump EI, as in the undamped designs.
@@ -420,7 +431,10 @@ def _extrema_near_design(amplitudes: np.ndarray, taus: np.ndarray, z: float,
 
 @functools.lru_cache(maxsize=256)
 def _ei_design(name: str, z: float, vtol: float) -> Tuple[Tuple[float, ...], Tuple[float, ...]]:
-    """Amplitudes and times (units of 1 / w, w the design angular frequency) of an EI shaper.
+    """
+    Return the amplitudes and times of an EI shaper.
+
+    Times are in units of 1 / w, w the design angular frequency.
 
     Starts from the undamped closed form (exact at z = 0) and follows the solution of the EI
     conditions in steps of damping up to z (continuation), validating the result.
@@ -452,7 +466,8 @@ def _ei_family(name: str, mode: Mode, vtol: float) -> Shaper:
 
 
 def ei(mode: Mode, vtol: float = 0.05) -> Shaper:
-    """Extra-insensitive shaper: 3 impulses, V = vtol at the design frequency, length ~Td.
+    """
+    Return the extra-insensitive shaper: 3 impulses, V = vtol at the design frequency, length ~Td.
 
     For damping > 0 the EI conditions are solved numerically; RuntimeError where that design
     does not exist (vtol = 0.05: damping above about 0.68).
@@ -461,7 +476,8 @@ def ei(mode: Mode, vtol: float = 0.05) -> Shaper:
 
 
 def two_hump_ei(mode: Mode, vtol: float = 0.05) -> Shaper:
-    """Two-hump EI shaper: 4 impulses, V = 0 at design, two humps of height vtol, ~1.5 Td.
+    """
+    Return the two-hump EI shaper: 4 impulses, V = 0 at design, two humps of height vtol, ~1.5 Td.
 
     RuntimeError where the damped design does not exist (vtol = 0.05: damping above ~0.44).
     """
@@ -469,7 +485,8 @@ def two_hump_ei(mode: Mode, vtol: float = 0.05) -> Shaper:
 
 
 def three_hump_ei(mode: Mode, vtol: float = 0.05) -> Shaper:
-    """Three-hump EI shaper: 5 impulses, three humps of height vtol (one at design), ~2 Td.
+    """
+    Return the three-hump EI shaper: 5 impulses, three humps of height vtol (one at design), ~2 Td.
 
     RuntimeError where the damped design does not exist (vtol = 0.05: damping above ~0.27).
     """
@@ -501,7 +518,8 @@ SHAPER_NAMES: Tuple[str, ...] = ('none',) + tuple(SHAPERS)
 
 
 def shaper_for_modes(name: str, modes: Sequence[Mode], vtol: float = 0.05) -> Shaper:
-    """Convolution of the per-mode shapers `name` for all `modes`.
+    """
+    Return the convolution of the per-mode shapers `name` for all `modes`.
 
     'none' or no modes gives identity(); an unknown name raises ValueError.
     """

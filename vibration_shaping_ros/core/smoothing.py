@@ -1,5 +1,8 @@
-"""Smoothing filters: the box of the jerk-limited profile and the truncated exponential of the
-damped-jerk profile (Béarée 2014), applied exactly to a piecewise-polynomial reference.
+"""
+Smoothing filters, applied exactly to a piecewise-polynomial reference.
+
+The box of the jerk-limited profile and the truncated exponential of the damped-jerk profile
+(Béarée 2014).
 
 Kernel h(t) = c e^{-s t} on [0, T], zero elsewhere, unit area: c = s / (1 - e^{-s T}); s = 0 is
 the box (moving average) of length T. Its transfer function has zeros at
@@ -12,15 +15,15 @@ acceleration and jerk of the output need only the reference itself.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.special import gammainc
 
 from .limits import Mode
-from .reference import DEGREE, PiecewiseReference, derivatives_at
+from .reference import _DERIVATIVE, DEGREE, derivatives_at, PiecewiseReference
 
 _FACTORIALS = np.array([math.factorial(n) for n in range(DEGREE + 3)], dtype=float)
 
@@ -64,7 +67,11 @@ class SmoothingFilter:
 
     @property
     def jerk_factor(self) -> float:
-        """k = c T = s T / (1 - e^{-s T}): peak jerk over the box's Amax / T (THEORY.md 3)."""
+        """
+        Return the jerk factor k = c T = s T / (1 - e^{-s T}).
+
+        It is the peak jerk over the box's Amax / T (THEORY.md 3).
+        """
         return self.height * self.length
 
     def transfer(self, frequency_hz: ArrayLike) -> np.ndarray:
@@ -75,7 +82,7 @@ class SmoothingFilter:
             -np.expm1(-s * self.length) / np.where(s == 0, 1.0, s * self.length))
 
     def convolve(self, reference: PiecewiseReference, times: ArrayLike) -> np.ndarray:
-        """Filtered position (h * q)(t) at `times`, exact."""
+        """Return the filtered position (h * q)(t) at `times`, exact."""
         times = np.atleast_1d(np.asarray(times, dtype=float))
         length, decay = self.length, self.decay
         # Pieces, with constant extensions of one kernel length on both sides.
@@ -83,10 +90,10 @@ class SmoothingFilter:
                                  [reference.breaks[-1]]])
         widths = np.concatenate([[length], np.diff(reference.breaks), [length]])
         coefficients = np.vstack([np.eye(1, DEGREE + 1) * (reference.first_position
-                                                            - reference.origin),
+                                                           - reference.origin),
                                   reference.coefficients,
                                   np.eye(1, DEGREE + 1) * (reference.final_position
-                                                            - reference.origin)])
+                                                           - reference.origin)])
         clamped = np.clip(times, reference.breaks[0], reference.breaks[-1] + length)
         since = clamped[:, None] - starts[None, :]                 # t - b_j
         upper = np.minimum(widths[None, :], since)                 # sigma_1
@@ -100,7 +107,7 @@ class SmoothingFilter:
         weights = (_SIGNS * window[..., None] ** _ORDERS
                    * _phi(_ORDERS, decay * window[..., None]))
         total = np.einsum('k...,...k->...', derivative, weights)
-        lag = since - upper                                        # tau_min >= 0
+        lag = np.where(active, since - upper, 0.0)                 # tau_min >= 0
         total = np.where(active, total * np.exp(-decay * lag), 0.0)
         return reference.origin + self.height * np.sum(total, axis=1)
 
@@ -111,9 +118,26 @@ class SmoothingFilter:
         fade = math.exp(-s * self.length)
         result = np.empty((4, len(times)))
         result[0] = self.convolve(reference, times)
-        now = reference.derivatives(times, 3)
-        then = reference.derivatives(times - self.length, 3)
-        for order in range(1, 4):
-            result[order] = (c * (now[order - 1] - fade * then[order - 1])
-                             - s * result[order - 1])
+        # Velocity and acceleration convolve the reference's own derivatives: deriving them from
+        # the position (y' = c (q - e^{-sT} q(t - T)) - s y) cancels terms of the size of the
+        # position and loses all accuracy far from the origin.
+        for order in (1, 2):
+            result[order] = self.convolve(_derivative(reference, order, self.length), times)
+        now = reference.evaluate(times, 2)
+        then = reference.evaluate(times - self.length, 2)
+        result[3] = c * (now - fade * then) - s * result[2]
         return result
+
+
+def _derivative(reference: PiecewiseReference, order: int,
+                margin: float) -> PiecewiseReference:
+    """
+    Return the `order`-th derivative of `reference` as a reference.
+
+    It is zero (at rest) for `margin` before and after `reference`.
+    """
+    zero = np.zeros((1, DEGREE + 1))
+    breaks = np.concatenate([[reference.breaks[0] - margin], reference.breaks,
+                             [reference.breaks[-1] + margin]])
+    coefficients = np.vstack([zero, reference.coefficients @ _DERIVATIVE[order], zero])
+    return PiecewiseReference(breaks, coefficients, 0.0)
