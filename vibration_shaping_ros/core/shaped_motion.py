@@ -12,6 +12,7 @@ stays continuous and every mode the chain cancels stays cancelled.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 import math
 from typing import Iterator, Optional, Tuple
 
@@ -21,7 +22,7 @@ from numpy.typing import ArrayLike
 from .limits import JointLimits
 from .reference import PiecewiseReference, polynomial_reference, ruckig_reference, State
 from .shapers import identity, Shaper
-from .smoothing import SmoothingFilter
+from .smoothing import FilteredReference, SmoothingFilter
 
 LIMIT_TOLERANCE = 1e-6
 """Relative tolerance on every limit check (velocity, acceleration, jerk, position)."""
@@ -106,12 +107,17 @@ class ShapedMotion:
         """Position before the motion starts."""
         return self.reference.first_position
 
+    @cached_property
+    def _filtered(self) -> FilteredReference:
+        """Prepare the smoothing filter's output over the reference (once per motion)."""
+        return FilteredReference(self.smoothing, self.reference)
+
     def evaluate(self, times: ArrayLike) -> np.ndarray:
         """Position, velocity, acceleration and jerk at `times` (s): shape (4, n)."""
         times = np.atleast_1d(np.asarray(times, dtype=float))
         shifted = (times[:, None] - self.shaper.times[None, :]).ravel()
         if self.smoothing is not None:
-            base = self.smoothing.outputs(self.reference, shifted)
+            base = self._filtered.outputs(shifted)
         else:
             base = self.reference.derivatives(shifted, 4)
         values = base.reshape(4, len(times), -1) @ self.shaper.amplitudes

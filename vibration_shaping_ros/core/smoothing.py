@@ -8,22 +8,23 @@ Kernel h(t) = c e^{-s t} on [0, T], zero elsewhere, unit area: c = s / (1 - e^{-
 the box (moving average) of length T. Its transfer function has zeros at
 s' = -s +- j 2 pi k / T, so with s = z w and T = m Td they sit on the damped poles of the mode.
 
-The filtered position y = h * q is computed in closed form piece by piece with the functions
-phi_n(-x) = P(n, x) / x^n (P: regularised lower incomplete gamma), stable for every s >= 0.
-Its derivatives follow from y' = c (q(t) - e^{-s T} q(t - T)) - s y (and so on), so velocity,
-acceleration and jerk of the output need only the reference itself.
+The filtered motion y = h * q is evaluated in closed form (FilteredReference): the state of the
+exponential filter is kept exactly at every break of the reference, and inside a piece it is a
+sum of polynomial terms weighted by phi_n(-x) = P(n, x) / x^n (P: regularised lower incomplete
+gamma), stable for every s >= 0. Velocity, acceleration and jerk follow from the same state.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.special import gammainc
 
 from .limits import Mode
-from .reference import _DERIVATIVE, DEGREE, derivatives_at, PiecewiseReference
+from .reference import DEGREE, derivatives_at, PiecewiseReference
 
 _FACTORIALS = np.array([math.factorial(n) for n in range(DEGREE + 3)], dtype=float)
 
@@ -83,61 +84,74 @@ class SmoothingFilter:
 
     def convolve(self, reference: PiecewiseReference, times: ArrayLike) -> np.ndarray:
         """Return the filtered position (h * q)(t) at `times`, exact."""
-        times = np.atleast_1d(np.asarray(times, dtype=float))
-        length, decay = self.length, self.decay
-        # Pieces, with constant extensions of one kernel length on both sides.
-        starts = np.concatenate([[reference.breaks[0] - length], reference.breaks[:-1],
-                                 [reference.breaks[-1]]])
-        widths = np.concatenate([[length], np.diff(reference.breaks), [length]])
-        coefficients = np.vstack([np.eye(1, DEGREE + 1) * (reference.first_position
-                                                           - reference.origin),
-                                  reference.coefficients,
-                                  np.eye(1, DEGREE + 1) * (reference.final_position
-                                                           - reference.origin)])
-        clamped = np.clip(times, reference.breaks[0], reference.breaks[-1] + length)
-        since = clamped[:, None] - starts[None, :]                 # t - b_j
-        upper = np.minimum(widths[None, :], since)                 # sigma_1
-        window = upper - np.maximum(0.0, since - length)           # W
-        active = window > 0.0
-        window = np.where(active, window, 0.0)
-        upper = np.where(active, upper, 0.0)
-        # sum_k (-1)^k p^(k)(sigma_1) W^{k+1} phi_{k+1}(-s W), all pieces and orders at once
-        derivative = derivatives_at(np.broadcast_to(coefficients, upper.shape + (DEGREE + 1,)),
-                                    upper, DEGREE + 1)
-        weights = (_SIGNS * window[..., None] ** _ORDERS
-                   * _phi(_ORDERS, decay * window[..., None]))
-        total = np.einsum('k...,...k->...', derivative, weights)
-        lag = np.where(active, since - upper, 0.0)                 # tau_min >= 0
-        total = np.where(active, total * np.exp(-decay * lag), 0.0)
-        return reference.origin + self.height * np.sum(total, axis=1)
+        return FilteredReference(self, reference).outputs(times)[0]
 
     def outputs(self, reference: PiecewiseReference, times: ArrayLike) -> np.ndarray:
-        """Position, velocity, acceleration and jerk of h * q at `times`: shape (4, n)."""
-        times = np.atleast_1d(np.asarray(times, dtype=float))
-        c, s = self.height, self.decay
-        fade = math.exp(-s * self.length)
+        """Return position, velocity, acceleration and jerk of h * q at `times`: (4, n)."""
+        return FilteredReference(self, reference).outputs(times)
+
+
+def _integral_terms(coefficients: np.ndarray, local: np.ndarray,
+                    decay: float) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return G(sigma) = int_0^sigma e^{-s (sigma - u)} p(u) du and p, p', p'' at sigma.
+
+    G = sum_k (-1)^k p^(k)(sigma) sigma^{k+1} phi_{k+1}(-s sigma), exact for polynomials p of
+    degree <= DEGREE with ascending `coefficients` (n, DEGREE + 1) at `local` (n,).
+    """
+    derivative = derivatives_at(coefficients, local, DEGREE + 1)
+    weights = _SIGNS * local[:, None] ** _ORDERS * _phi(_ORDERS, decay * local[:, None])
+    return np.einsum('kn,nk->n', derivative, weights), derivative[:3]
+
+
+class FilteredReference:
+    """
+    The output y = h * q of one smoothing filter over one reference, ready to evaluate.
+
+    With E(t) = int_{-inf}^t e^{-s (t - u)} (q(u) - q_0) du (the state of an exponential
+    filter; q_0 the reference's first position), y(t) = q_0 + c (E(t) - e^{-s T} E(t - T)).
+    E is stored exactly at every break; in between it is e^{-s sigma} E_j + G_j(sigma).
+    Derivatives follow from E' = (q - q_0) - s E, so every derivative is a difference of
+    quantities of the size of the motion, never of the absolute position.
+    """
+
+    def __init__(self, smoothing: SmoothingFilter, reference: PiecewiseReference) -> None:
+        self.smoothing = smoothing
+        self.offset = reference.first_position
+        pieces = reference.coefficients.copy()
+        pieces[:, 0] += reference.origin - self.offset
+        rest = np.eye(1, DEGREE + 1) * (reference.final_position - self.offset)
+        self._coefficients = np.vstack([pieces, rest])     # last: resting after the end
+        self._starts = reference.breaks
+        widths = np.diff(reference.breaks)
+        decay = smoothing.decay
+        ends, _ = _integral_terms(pieces, widths, decay)
+        fades = np.exp(-decay * widths)
+        states = np.zeros(len(self._starts))
+        for j in range(len(widths)):
+            states[j + 1] = fades[j] * states[j] + ends[j]
+        self._states = states
+
+    def _state(self, times: np.ndarray) -> np.ndarray:
+        """Return E and its first three derivatives at `times` (s): (4, n); 0 before start."""
+        index = np.searchsorted(self._starts, times, side='right') - 1
+        before = index < 0
+        index = np.maximum(index, 0)
+        local = np.where(before, 0.0, times - self._starts[index])
+        decay = self.smoothing.decay
+        integral, motion = _integral_terms(self._coefficients[index], local, decay)
         result = np.empty((4, len(times)))
-        result[0] = self.convolve(reference, times)
-        # Velocity and acceleration convolve the reference's own derivatives: deriving them from
-        # the position (y' = c (q - e^{-sT} q(t - T)) - s y) cancels terms of the size of the
-        # position and loses all accuracy far from the origin.
-        for order in (1, 2):
-            result[order] = self.convolve(_derivative(reference, order, self.length), times)
-        now = reference.evaluate(times, 2)
-        then = reference.evaluate(times - self.length, 2)
-        result[3] = c * (now - fade * then) - s * result[2]
+        result[0] = np.exp(-decay * local) * self._states[index] + integral
+        for order in range(1, 4):
+            result[order] = motion[order - 1] - decay * result[order - 1]
+        return np.where(before, 0.0, result)
+
+    def outputs(self, times: ArrayLike) -> np.ndarray:
+        """Return position, velocity, acceleration and jerk at `times` (s): shape (4, n)."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        length = self.smoothing.length
+        both = self._state(np.concatenate([times, times - length]))
+        now, then = both[:, :len(times)], both[:, len(times):]
+        result = self.smoothing.height * (now - math.exp(-self.smoothing.decay * length) * then)
+        result[0] += self.offset
         return result
-
-
-def _derivative(reference: PiecewiseReference, order: int,
-                margin: float) -> PiecewiseReference:
-    """
-    Return the `order`-th derivative of `reference` as a reference.
-
-    It is zero (at rest) for `margin` before and after `reference`.
-    """
-    zero = np.zeros((1, DEGREE + 1))
-    breaks = np.concatenate([[reference.breaks[0] - margin], reference.breaks,
-                             [reference.breaks[-1] + margin]])
-    coefficients = np.vstack([zero, reference.coefficients @ _DERIVATIVE[order], zero])
-    return PiecewiseReference(breaks, coefficients, 0.0)
