@@ -160,7 +160,8 @@ class MotionPlanner:
                                             lower=damped or fixed)
             if motion is not None and (best is None or motion.duration < best.duration):
                 best = motion
-                if not damped:
+                # At full acceleration a longer filter only adds its length: stop here.
+                if not damped or motion.planner.max_acceleration >= limits.max_acceleration:
                     break
         if best is None:
             raise RuntimeError(f'no {self.profile} motion from {start} to {goal} holds the '
