@@ -32,6 +32,8 @@ class UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors raise UsageError instead of printing the usage."""
+
     def error(self, message: str) -> None:  # argparse's hook; one line instead of usage
         raise UsageError(message)
 
