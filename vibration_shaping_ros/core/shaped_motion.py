@@ -179,6 +179,12 @@ class ShapedMotion:
             broken.append(f'position {high:.6g} > {limits.max_position:.6g}')
         return tuple(broken)
 
+    def delayed(self, delay: float) -> 'ShapedMotion':
+        """Return the same motion started `delay` s later (only valid from rest)."""
+        reference = replace(self.reference, breaks=self.reference.breaks + delay)
+        return replace(self, reference=reference, start_time=self.start_time + delay,
+                       valid_from=self.valid_from + delay)
+
     def replanned(self, time: float, goal: float) -> 'ShapedMotion':
         """
         Return the same filter chain with a new goal from `time` (s) on; continuous output.

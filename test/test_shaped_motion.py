@@ -1,0 +1,29 @@
+"""Tests of ShapedMotion's own operations: time shift and evaluation equivalences."""
+import numpy as np
+import pytest
+
+from vibration_shaping_ros.core.limits import JointLimits, Mode
+from vibration_shaping_ros.core.methods import MotionPlanner
+
+LIMITS = JointLimits(1.5, 8.0, 150.0)
+MODES = (Mode(5.0, 0.05), Mode(17.0, 0.02))
+
+
+@pytest.mark.parametrize('method', ['damped_jerk+zv', 'ruckig+zvd', 'quintic'])
+def test_delayed_is_a_pure_time_shift(method):
+    motion = MotionPlanner.from_method(method, LIMITS, MODES).plan(0.2, 1.1, 0.0)
+    delayed = motion.delayed(0.37)
+    times = np.linspace(-0.5, motion.end_time + 0.5, 301)
+    np.testing.assert_allclose(delayed.evaluate(times + 0.37), motion.evaluate(times),
+                               rtol=0, atol=1e-12)
+    assert delayed.start_time == pytest.approx(0.37)
+    assert delayed.end_time == pytest.approx(motion.end_time + 0.37)
+
+
+def test_shaped_output_is_the_weighted_sum_of_shifted_unshaped_outputs():
+    shaped = MotionPlanner('damped_jerk', LIMITS, MODES, 'zvd').plan(0.0, 1.0, 0.0)
+    plain = MotionPlanner('damped_jerk', LIMITS, MODES).plan(0.0, 1.0, 0.0)
+    times = np.linspace(0.0, shaped.end_time, 97) + 1e-4 * np.pi  # off the event instants
+    expected = sum(a * plain.evaluate(times - t)
+                   for a, t in zip(shaped.shaper.amplitudes, shaped.shaper.times))
+    np.testing.assert_allclose(shaped.evaluate(times), expected, rtol=0, atol=1e-12)
