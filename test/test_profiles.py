@@ -1,4 +1,5 @@
-"""Profiles against independent references (THEORY.md sections 2, 3 and 5).
+"""
+Profiles against independent references (THEORY.md sections 2, 3 and 5).
 
 Every expected value here is computed without the project's simulator or metrics:
 - spectra: Gauss-Legendre quadrature of the implemented acceleration, piecewise between the
@@ -46,7 +47,8 @@ from scipy import integrate, signal
 from vibration_shaping_ros.core import methods
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.reference import polynomial_reference, ruckig_reference
-from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE, ReferencePlanner, ShapedMotion
+from vibration_shaping_ros.core.shaped_motion import (LIMIT_TOLERANCE, ReferencePlanner,
+                                                      ShapedMotion)
 from vibration_shaping_ros.core.smoothing import SmoothingFilter
 
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(16)
@@ -108,8 +110,12 @@ def filtered_trapezoid(distance: float, velocity: float, acceleration: float,
 
 def trapezoid_with_shape(distance: float, duration: float, alpha: float,
                          beta: float = 0.0) -> ShapedMotion:
-    """Jerk-limited move of THEORY.md eq. 16 (Ta = alpha T, Tj = beta Ta) as boxes of
-    (1 - alpha) T, alpha (1 - beta) T, alpha beta T; beta = 0 is the trapezoid (eq. 12)."""
+    """
+    Build the jerk-limited move of THEORY.md eq. 16 (Ta = alpha T, Tj = beta Ta).
+
+    It is a step through boxes of (1 - alpha) T, alpha (1 - beta) T, alpha beta T; beta = 0 is
+    the trapezoid (eq. 12).
+    """
     first = (1.0 - alpha) * duration
     jerk_time = alpha * beta * duration
     second = alpha * duration - jerk_time
@@ -120,7 +126,7 @@ def trapezoid_with_shape(distance: float, duration: float, alpha: float,
 
 def ruckig_trajectory(state, goal: float, velocity: float, acceleration: float,
                       jerk: float) -> Trajectory:
-    """An independent ruckig plan (same library, own call)."""
+    """Plan with ruckig independently (same library, own call)."""
     request = InputParameter(1)
     request.current_position = [state[0]]
     request.current_velocity = [state[1]]
@@ -339,8 +345,12 @@ def test_ruckig_method_equals_ruckig_at_time(distance, limits):
     (3.0, (2.0, 1.0, 100.0)), (-2.0, (1.3, 2.2, 7.7))])
 @pytest.mark.parametrize('frequency', [0.37, 1.3, 2.9, 7.1, 23.0])
 def test_ruckig_undamped_residual_closed_form(distance, limits, frequency):
-    """R = |D sinc(f D/v) sinc(f v/a) sinc(f a/j)| (module docstring), v and a the peaks
-    ruckig reaches: v at mid-move (the profile is symmetric), a at a phase boundary."""
+    """
+    Check R = |D sinc(f D/v) sinc(f v/a) sinc(f a/j)| (module docstring).
+
+    v and a are the peaks ruckig reaches: v at mid-move (the profile is symmetric), a at a phase
+    boundary.
+    """
     motion = methods.plan('ruckig', 0.0, distance, JointLimits(*limits), [])
     trajectory = ruckig_trajectory((0.0, 0.0, 0.0), distance, *limits)
     v = abs(trajectory.at_time(trajectory.duration / 2)[1][0])
@@ -355,10 +365,12 @@ def test_ruckig_undamped_residual_closed_form(distance, limits, frequency):
 
 # --- jerk-limited residual table (THEORY.md section 3) -------------------------------------------
 def test_residual_formula_matches_lsim():
-    """R = |Z| / wd equals the envelope of an lsim simulation of e'' + 2 z w e' + w^2 e = -a.
+    """
+    Check R = |Z| / wd against an lsim simulation of e'' + 2 z w e' + w^2 e = -a.
 
     The mode is chosen with Td = 1 s so that every break of the (piecewise-linear) acceleration
-    falls on the uniform lsim grid: first-order hold is then exact."""
+    falls on the uniform lsim grid: first-order hold is then exact.
+    """
     z = 0.1
     mode = Mode(1.0 / math.sqrt(1 - z * z), z)
     motion = filtered_trapezoid(8.0, 2.0, 1.0, SmoothingFilter(mode.damped_period, 0.0))
@@ -379,9 +391,12 @@ def test_residual_formula_matches_lsim():
                                               (0.3, 13.08)])
 @pytest.mark.parametrize('frequency', [1.0, 7.0])
 def test_jerk_limited_residual_table(damping, percent, frequency):
-    """E convention, Tj = Td: jerk-limited residual as % of the trapezoid's (same Vmax, Amax).
+    """
+    Check the jerk-limited residual as % of the trapezoid's (E convention, Tj = Td).
 
-    Long accelerating phase (Ta = 10 Td) and cruise, so Ta >= Tj and cruise >= Tj hold."""
+    Same Vmax and Amax; long accelerating phase (Ta = 10 Td) and cruise, so Ta >= Tj and
+    cruise >= Tj hold.
+    """
     mode = Mode(frequency, damping)
     Td = mode.damped_period
     velocity, acceleration = 1.0 / Td, 0.1 / Td ** 2         # Ta = 10 Td
@@ -393,7 +408,7 @@ def test_jerk_limited_residual_table(damping, percent, frequency):
     assert ratio == pytest.approx(percent, abs=0.006)
 
 
-# --- cancellation on the continuous trajectory and after sampling ---------------------------------
+# --- cancellation on the continuous trajectory and after sampling -------------------------------
 _GRID_DAMPING = (0.0, 0.02, 0.05, 0.1, 0.2, 0.3)
 _GRID_FREQUENCY = (0.5, 1.0, 3.0, 10.0, 25.0, 40.0)
 _GRID_LIMITS = JointLimits(0.77, 2.9, 1e4)   # breaks not on multiples of the periods
@@ -425,10 +440,13 @@ _HERMITE_NODES, _HERMITE_WEIGHTS = np.polynomial.legendre.leggauss(8)
 
 
 def hermite_residual(motion: ShapedMotion, mode: Mode, rate: float) -> float:
-    """Residual of the motion sampled at `rate` (p, v, a at k / rate) and rebuilt between samples
-    by quintic Hermite interpolation (as a joint_trajectory_controller does), at the first sample
-    after the motion's end. Acceleration is a cubic on each interval: 8-point Gauss is exact for
-    the polynomial part."""
+    """
+    Return the residual of the motion sampled at `rate` and rebuilt by quintic Hermite.
+
+    Samples p, v, a at k / rate; between samples the quintic Hermite interpolant (as a
+    joint_trajectory_controller does); R at the first sample after the motion's end. The
+    acceleration is a cubic on each interval: 8-point Gauss is exact for the polynomial part.
+    """
     h = 1.0 / rate
     first = math.floor(motion.start_time / h) - 1
     last = math.ceil(motion.end_time / h) + 1
@@ -477,8 +495,12 @@ def test_design_mode_cancelled_after_sampling(rate, damping):
 
 
 def test_residual_checks_can_fail():
-    """The bound is meaningful: a mistuned damped-jerk profile (THEORY: designed for z = 0.1,
-    run on an undamped mode) leaves about 10 %, far above 0.1 %."""
+    """
+    Check that the bound is meaningful.
+
+    A mistuned damped-jerk profile (THEORY: designed for z = 0.1, run on an undamped mode)
+    leaves about 10 %, far above 0.1 %.
+    """
     design, actual = Mode(3.0, 0.1), Mode(3.0 * math.sqrt(0.99), 0.0)   # same damped period
     motion = methods.plan('damped_jerk', 0.0, 1.0, _GRID_LIMITS, [design])
     trapezoid = methods.plan('trapezoid', 0.0, 1.0, _GRID_LIMITS, [design])
@@ -502,8 +524,8 @@ def test_damped_jerk_factor(damping, factor):
     assert motion.smoothing.length == pytest.approx(mode.damped_period, rel=1e-12)
     assert motion.smoothing.decay == pytest.approx(mode.decay_rate, rel=1e-12)
     jerk = dense_peaks(motion)[2]
-    assert jerk / (limits.max_acceleration / mode.damped_period) == pytest.approx(factor,
-                                                                                   abs=6e-4)
+    box_jerk = limits.max_acceleration / mode.damped_period
+    assert jerk / box_jerk == pytest.approx(factor, abs=6e-4)
     # the jerk is a decaying exponential over each jerk phase: e^{-s Tj} lower at its end
     tj = mode.damped_period
     start_jerk = motion.evaluate([1e-9, tj - 1e-9])[3]
@@ -517,9 +539,12 @@ def _fits(motion, jerk_limit):
 
 
 def _largest_acceleration(distance, velocity, acceleration, smoothing, jerk_limit):
-    """Brute force: the largest reference acceleration (to 1e-7) whose filtered peak jerk holds
-    the limit. Starts from the linear guess (exact when the jerk phases do not overlap), then
-    bisects."""
+    """
+    Find by brute force the largest reference acceleration (to 1e-7) that holds the jerk limit.
+
+    The peak jerk is that of the filtered motion. Starts from the linear guess (exact when the
+    jerk phases do not overlap), then bisects.
+    """
     def fits(value):
         return _fits(filtered_trapezoid(distance, velocity, value, smoothing), jerk_limit)
 
@@ -600,8 +625,12 @@ def test_damped_jerk_picks_fastest_long_moves(distance, limits, mode, winner):
     (0.5, JointLimits(2.0, 4.0, 6.0), Mode(1.5, 0.3)),
 ])
 def test_damped_jerk_short_moves_near_fastest(distance, limits, mode):
-    """Short moves (phases overlap): the planner searches the acceleration numerically (to
-    1e-4); it must hold the jerk limit and be within 0.05 % of the brute-force fastest."""
+    """
+    Check short moves (phases overlap).
+
+    The planner searches the acceleration numerically (to 1e-4); it must hold the jerk limit
+    and be within 0.05 % of the brute-force fastest.
+    """
     motion = methods.plan('damped_jerk', 0.0, distance, limits, [mode])
     assert _fits(motion, limits.max_jerk)
     best = min(_brute_force_damped_jerk(distance, limits, mode, max_periods=3))

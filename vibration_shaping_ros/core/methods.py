@@ -43,7 +43,9 @@ UNBOUNDED_JERK_PROFILES = ('cubic', 'trapezoid')
 
 def parse_method(text: str) -> Tuple[str, str]:
     """'damped_jerk+zv' -> ('damped_jerk', 'zv'); 'ruckig' -> ('ruckig', 'none')."""
-    profile, _, shaper = str(text).strip().partition('+')
+    profile, plus, shaper = str(text).strip().partition('+')
+    if plus and not shaper:
+        raise ValueError(f"method {text!r} names no shaper after '+'")
     shaper = shaper or 'none'
     if profile not in PROFILES:
         raise ValueError(f'unknown profile {profile!r}; choose one of {", ".join(PROFILES)}')

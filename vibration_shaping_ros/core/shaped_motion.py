@@ -206,6 +206,7 @@ class ShapedMotion:
             if instant > self.end_time:
                 raise RuntimeError(f'no replan to {goal} holds the limits')
             instant += step
+            step *= 1.5  # later tries further apart: an infeasible state can last a while
 
     def _try_replan(self, time: float, goal: float, since: float) -> Optional['ShapedMotion']:
         """Replan the reference at `time`; the result is valid from `since` <= `time`."""

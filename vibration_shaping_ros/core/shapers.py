@@ -430,6 +430,14 @@ def _extrema_near_design(amplitudes: np.ndarray, taus: np.ndarray, z: float,
 
 
 @functools.lru_cache(maxsize=256)
+def _ei_design_or_error(name: str, z: float, vtol: float) -> Tuple[object, str]:
+    """Return (`_ei_design` result, '') or (None, reason): failures are cached too."""
+    try:
+        return _ei_design(name, z, vtol), ''
+    except RuntimeError as error:
+        return None, str(error)
+
+
 def _ei_design(name: str, z: float, vtol: float) -> Tuple[Tuple[float, ...], Tuple[float, ...]]:
     """
     Return the amplitudes and times of an EI shaper.
@@ -461,7 +469,10 @@ def _ei_design(name: str, z: float, vtol: float) -> Tuple[Tuple[float, ...], Tup
 
 
 def _ei_family(name: str, mode: Mode, vtol: float) -> Shaper:
-    amplitudes, taus = _ei_design(name, mode.damping, _check_vtol(vtol))
+    design, reason = _ei_design_or_error(name, mode.damping, _check_vtol(vtol))
+    if design is None:
+        raise RuntimeError(reason)
+    amplitudes, taus = design
     return Shaper(np.asarray(amplitudes), np.asarray(taus) / mode.omega)
 
 
