@@ -1,0 +1,607 @@
+"""
+Tests of the trajectory_generator node and of its parameter handling.
+
+In-process tests spin the node with a probe node in a background thread; the end-to-end test
+starts the INSTALLED executable (found as `ros2 run` finds it) in its own process.
+"""
+import itertools
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+from vibration_shaping_ros.nodes.parameters import ParameterError
+from vibration_shaping_ros.nodes.trajectory_generator import (
+    make_executor,
+    PLANNED_TRAJECTORY_QOS,
+    time_to_seconds,
+    TrajectoryGenerator,
+)
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config' / 'small_arm.yaml'
+PACKAGE = 'vibration_shaping_ros'
+TIGHT = 1e-9
+NAMES = ['shoulder_pan', 'shoulder_lift', 'elbow', 'wrist']
+
+
+def load_config():
+    with open(CONFIG) as stream:
+        return yaml.safe_load(stream)
+
+
+def write_config(tmp_path, config, name='params.yaml'):
+    path = tmp_path / name
+    with open(path, 'w') as stream:
+        yaml.safe_dump(config, stream)
+    return path
+
+
+_namespaces = itertools.count()
+
+
+def unique_namespace():
+    """Return a namespace of this test alone (even should another run share the domain)."""
+    return f'/vsr_test_{os.getpid()}_{next(_namespaces)}'
+
+
+def generator(context, params_file=CONFIG, namespace=None):
+    return TrajectoryGenerator(context=context, namespace=namespace,
+                               cli_args=['--ros-args', '--params-file', str(params_file)])
+
+
+def seconds(stamp):
+    return time_to_seconds(stamp)
+
+
+def duration_seconds(duration: Duration):
+    return duration.sec + duration.nanosec * 1e-9
+
+
+class Harness:
+    """A generator and a probe node, spun by one executor in a background thread."""
+
+    def __init__(self, context):
+        self.context = context
+        self.namespace = unique_namespace()
+        self.node = node = generator(context, namespace=self.namespace)
+        self.probe = Node('probe', context=context, namespace=self.namespace)
+        self.setpoints = []
+        self.plans = []
+        self.diagnostics = []
+        self.probe.create_subscription(JointTrajectory, 'joint_trajectory',
+                                       self.setpoints.append, 100)
+        self.probe.create_subscription(JointTrajectory, 'trajectory_generator/planned_trajectory',
+                                       self.plans.append, PLANNED_TRAJECTORY_QOS)
+        self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
+        self.goal_pub = self.probe.create_publisher(JointState, 'trajectory_generator/goal', 10)
+        self.executor = make_executor(context)
+        self.executor.add_node(node)
+        self.executor.add_node(self.probe)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+        assert self.wait_for(lambda: self.goal_pub.get_subscription_count() > 0
+                             and self.setpoints), 'no discovery'
+
+    def _on_diagnostics(self, message):
+        # /diagnostics is global: keep this node's entries only
+        own = self.node.get_fully_qualified_name()
+        if message.status and message.status[0].hardware_id == own:
+            self.diagnostics.append(message)
+
+    def _spin(self):
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def wait_for(self, predicate, timeout=10.0):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            time.sleep(0.005)
+        return bool(predicate())
+
+    def send(self, names, positions):
+        """Publish a goal; return the count of accepted and rejected goals before it."""
+        before = (self.node._goals_accepted, self.node._goals_rejected)
+        self.goal_pub.publish(JointState(name=list(names), position=[float(p) for p in positions]))
+        return before
+
+    def send_and_wait(self, names, positions, accepted=True):
+        done_a, done_r = self.send(names, positions)
+        if accepted:
+            ok = self.wait_for(lambda: self.node._goals_accepted > done_a)
+        else:
+            ok = self.wait_for(lambda: self.node._goals_rejected > done_r)
+        assert ok, f'goal {names} {positions} not {"accepted" if accepted else "rejected"}'
+
+    def last_status(self):
+        assert self.wait_for(lambda: self.diagnostics), 'no diagnostics'
+        status = self.diagnostics[-1].status[0]
+        return status, {kv.key: kv.value for kv in status.values}
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.executor.shutdown()
+        self.probe.destroy_node()
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def harness(rclpy_context):
+    h = Harness(rclpy_context)
+    yield h
+    h.close()
+
+
+# ---- parameters -------------------------------------------------------------------------------
+
+
+def test_parameters_from_yaml(rclpy_context):
+    node = generator(rclpy_context)
+    try:
+        config = node.config
+        assert list(config.joint_names) == NAMES
+        assert (config.rate_hz, config.profile, config.shaper) == (500.0, 'damped_jerk', 'zv')
+        assert config.initial_positions == (0.0, 0.0, 0.0, 0.0)
+        lift = config.joint('shoulder_lift')
+        assert [(m.frequency_hz, m.damping) for m in lift.modes] == [(2.5, 0.02), (9.8, 0.06)]
+        assert lift.limits.as_tuple() == (1.2, 3.0, 30.0)
+        assert (lift.limits.min_position, lift.limits.max_position) == (-2.0, 2.0)
+        # the simulator's section (a slightly different plant) does not leak into the generator
+        assert config.joint('elbow').modes[0].frequency_hz == 6.5
+        descriptor = node.describe_parameter('joints.elbow.frequencies_hz')
+        assert descriptor.type == Parameter.Type.DOUBLE_ARRAY.value and descriptor.description
+        for name in ('rate_hz', 'profile', 'shaper', 'joint_names', 'initial_positions',
+                     'joints.wrist.max_jerk', 'joints.wrist.min_position'):
+            assert node.describe_parameter(name).description, name
+    finally:
+        node.destroy_node()
+
+
+def _set(config, path, value):
+    node = config
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+
+
+GENERIC = '/**'
+OWN = '/**/trajectory_generator'
+BAD_YAML = {
+    'negative frequency': ((GENERIC, 'joints', 'elbow', 'frequencies_hz'), [-6.5],
+                           'joints.elbow.frequencies_hz'),
+    'damping 1.5': ((GENERIC, 'joints', 'elbow', 'damping_ratios'), [1.5],
+                    'joints.elbow.damping_ratios'),
+    'integer array': ((GENERIC, 'joints', 'wrist', 'frequencies_hz'), [17],
+                      'joints.wrist.frequencies_hz'),
+    'integer scalar': ((GENERIC, 'joints', 'wrist', 'max_velocity'), 3,
+                       'joints.wrist.max_velocity'),
+    'mismatched lengths': ((GENERIC, 'joints', 'shoulder_lift', 'damping_ratios'), [0.02],
+                           'joints.shoulder_lift.damping_ratios'),
+    'unknown profile': ((OWN, 'profile'), 'bang_bang', 'profile'),
+    'unknown shaper': ((OWN, 'shaper'), 'zz', 'shaper'),
+    'zero velocity limit': ((GENERIC, 'joints', 'elbow', 'max_velocity'), 0.0,
+                            'joints.elbow.max_velocity'),
+    'bounds inverted': ((GENERIC, 'joints', 'elbow', 'min_position'), 3.0,
+                        'joints.elbow.min_position'),
+    'initial outside bounds': ((OWN, 'initial_positions'), [0.0, 0.0, 2.7, 0.0],
+                               'initial_positions'),
+    'initial wrong length': ((OWN, 'initial_positions'), [0.0], 'initial_positions'),
+    'negative rate': ((OWN, 'rate_hz'), -1.0, 'rate_hz'),
+    'no joints': ((GENERIC, 'joint_names'), [], 'joint_names'),
+    'duplicated joints': ((GENERIC, 'joint_names'), ['elbow', 'elbow'], 'joint_names'),
+}
+
+
+def _ros_path(path):
+    return [path[0], 'ros__parameters', *path[1:]]
+
+
+@pytest.mark.parametrize('case', sorted(BAD_YAML))
+def test_bad_yaml_refused(rclpy_context, tmp_path, case):
+    path, value, parameter = BAD_YAML[case]
+    config = load_config()
+    _set(config, _ros_path(path), value)
+    with pytest.raises(ParameterError) as raised:
+        generator(rclpy_context, write_config(tmp_path, config)).destroy_node()
+    assert raised.value.parameter == parameter
+    assert f"invalid parameter '{parameter}'" in str(raised.value)
+
+
+def test_missing_limit_refused(rclpy_context, tmp_path):
+    config = load_config()
+    del config[GENERIC]['ros__parameters']['joints']['wrist']['max_jerk']
+    with pytest.raises(ParameterError, match="'joints.wrist.max_jerk': is required"):
+        generator(rclpy_context, write_config(tmp_path, config))
+
+
+BAD_SET = {
+    'negative frequency': ([Parameter('joints.elbow.frequencies_hz', value=[-1.0])],
+                           'joints.elbow.frequencies_hz'),
+    'damping 1.5': ([Parameter('joints.elbow.damping_ratios', value=[1.5])],
+                    'joints.elbow.damping_ratios'),
+    'integer array': ([Parameter('joints.elbow.frequencies_hz', value=[6, 7])], 'type'),
+    'mismatched lengths': ([Parameter('joints.elbow.frequencies_hz', value=[6.5, 12.0])],
+                           'joints.elbow.damping_ratios'),
+    'unknown profile': ([Parameter('profile', value='bang_bang')], 'profile'),
+    'unknown shaper': ([Parameter('shaper', value='zz')], 'shaper'),
+    'negative jerk': ([Parameter('joints.wrist.max_jerk', value=-5.0)], 'joints.wrist.max_jerk'),
+    'read-only rate': ([Parameter('rate_hz', value=100.0)], 'read-only'),
+}
+
+
+@pytest.mark.parametrize('case', sorted(BAD_SET))
+def test_bad_set_parameters_refused(rclpy_context, case):
+    parameters, reason = BAD_SET[case]
+    node = generator(rclpy_context)
+    try:
+        before = node.config
+        results = node.set_parameters(parameters)
+        assert not results[0].successful
+        assert reason in results[0].reason
+        assert node.config is before
+        for parameter in parameters:
+            assert node.get_parameter(parameter.name).value != parameter.value
+    finally:
+        node.destroy_node()
+
+
+def test_parameters_changed_together_atomically(rclpy_context):
+    node = generator(rclpy_context)
+    try:
+        result = node.set_parameters_atomically([
+            Parameter('joints.elbow.frequencies_hz', value=[6.0, 14.0]),
+            Parameter('joints.elbow.damping_ratios', value=[0.05, 0.07])])
+        assert result.successful, result.reason
+        assert [m.frequency_hz for m in node.config.joint('elbow').modes] == [6.0, 14.0]
+    finally:
+        node.destroy_node()
+
+
+def test_smoothed_profile_needs_a_mode(rclpy_context):
+    node = generator(rclpy_context)
+    try:
+        result = node.set_parameters_atomically([
+            Parameter('joints.elbow.frequencies_hz', Parameter.Type.DOUBLE_ARRAY, []),
+            Parameter('joints.elbow.damping_ratios', Parameter.Type.DOUBLE_ARRAY, [])])
+        assert not result.successful
+        assert "invalid parameter 'joints.elbow.frequencies_hz'" in result.reason
+        assert 'needs at least one mode' in result.reason
+    finally:
+        node.destroy_node()
+
+
+def test_set_parameters_service(harness):
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(harness.probe, harness.node.get_fully_qualified_name())
+    assert client.wait_for_services(timeout_sec=10.0)
+
+    def call(parameters):
+        future = client.set_parameters(parameters)
+        assert harness.wait_for(future.done)
+        return future.result().results[0]
+
+    refused = call([Parameter('joints.elbow.damping_ratios', value=[1.5])])
+    assert not refused.successful
+    assert "'joints.elbow.damping_ratios'" in refused.reason and '1.5' in refused.reason
+    accepted = call([Parameter('shaper', value='zvd')])
+    assert accepted.successful, accepted.reason
+    assert harness.node.config.shaper == 'zvd'
+
+
+# ---- goals -------------------------------------------------------------------------------------
+
+
+REJECTIONS = {
+    'empty': ([], [], 'empty goal'),
+    'length mismatch': (['elbow', 'wrist'], [0.1], '2 joint names but 1 positions'),
+    'duplicated': (['elbow', 'elbow'], [0.1, 0.2], 'duplicated joint name(s): elbow'),
+    'unknown': (['elbow', 'gripper'], [0.1, 0.2], 'unknown joint(s): gripper'),
+    'nan': (['elbow'], [math.nan], 'not finite'),
+    'inf': (['wrist'], [math.inf], 'not finite'),
+    'above bound': (['elbow'], [2.7], 'above max_position'),
+    'below bound': (['shoulder_lift'], [-2.5], 'below min_position'),
+}
+
+
+def test_goal_rejections(harness):
+    harness.send_and_wait(['shoulder_lift'], [1.0])
+    for case, (names, positions, reason) in REJECTIONS.items():
+        motions = harness.node.motions
+        harness.send_and_wait(names, positions, accepted=False)
+        assert harness.node._last_rejection is not None and reason in harness.node._last_rejection
+        # a diagnostics entry on every rejection, with the reason
+        assert harness.wait_for(
+            lambda: reason in harness.last_status()[1]['last_rejection_reason']), case
+        status, values = harness.last_status()
+        assert values['last_goal_rejected'] == 'true', case
+        assert status.level == status.WARN
+        # the motion in progress is untouched
+        assert all(harness.node.motions[n] is motions[n] for n in NAMES), case
+    harness.send_and_wait(['wrist'], [0.2])
+    assert harness.wait_for(lambda: harness.last_status()[1]['last_goal_rejected'] == 'false')
+
+
+def _stream(setpoints, since=-math.inf):
+    rows = []
+    for message in list(setpoints):
+        t = seconds(message.header.stamp)
+        if t < since:
+            continue
+        (point,) = message.points
+        assert duration_seconds(point.time_from_start) == 0.0
+        assert list(message.joint_names) == NAMES
+        rows.append((t, list(point.positions), list(point.velocities),
+                     list(point.accelerations)))
+    return rows
+
+
+def _check_stream_matches(rows, motions):
+    assert rows
+    for t, positions, velocities, accelerations in rows:
+        for j, name in enumerate(NAMES):
+            expected = motions[name].evaluate(np.array([t]))[:3, 0]
+            actual = (positions[j], velocities[j], accelerations[j])
+            assert np.allclose(actual, expected, rtol=0.0, atol=TIGHT), (t, name, actual,
+                                                                         expected)
+
+
+def test_stream_samples_the_core_motion_at_the_stamps(harness):
+    start = harness.node._now()
+    harness.send_and_wait(['shoulder_lift', 'elbow'], [0.8, -0.6])
+    motions = harness.node.motions
+    duration = max(m.end_time for m in motions.values()) - start
+    assert harness.wait_for(
+        lambda: seconds(harness.setpoints[-1].header.stamp) > start + duration + 0.05,
+        timeout=duration + 10.0)
+    rows = _stream(harness.setpoints, since=start)
+    _check_stream_matches(rows, motions)
+    stamps = np.array([row[0] for row in rows])
+    assert np.all(np.diff(stamps) > 0.0)
+    # at rate_hz when the machine keeps up: timers skip late periods, and the values never
+    # depend on how many ticks ran (only a sanity bound here: loaded machines are slow)
+    assert len(rows) > 10
+    final = rows[-1]
+    assert final[1][1] == pytest.approx(0.8, abs=TIGHT)
+    assert final[1][2] == pytest.approx(-0.6, abs=TIGHT)
+    assert final[2] == [0.0] * 4
+    # idle: the last setpoint is held
+    count = len(harness.setpoints)
+    assert harness.wait_for(lambda: len(harness.setpoints) > count + 20)
+    assert _stream(harness.setpoints[-20:])[-1][1] == final[1]
+
+
+def test_goal_replaced_mid_motion_is_continuous_and_within_limits(harness):
+    start = harness.node._now()
+    harness.send_and_wait(['shoulder_lift'], [1.9])
+    first = harness.node.motions['shoulder_lift']
+    switch = first.start_time + 0.3 * first.duration
+    assert harness.wait_for(lambda: harness.node._now() > switch, timeout=10.0)
+    harness.send_and_wait(['shoulder_lift'], [-0.5])
+    second = harness.node.motions['shoulder_lift']
+    replan_time = second.valid_from
+    assert first.start_time < replan_time < first.end_time, 'the goal did not land mid-motion'
+    assert harness.wait_for(
+        lambda: seconds(harness.setpoints[-1].header.stamp) > second.end_time + 0.05,
+        timeout=second.end_time - harness.node._now() + 5.0)
+    rows = _stream(harness.setpoints, since=start)
+    limits = harness.node.config.joint('shoulder_lift').limits
+    scale = 1.0 + 1e-6
+    j = NAMES.index('shoulder_lift')
+    for (t0, p0, v0, a0), (t1, p1, v1, a1) in zip(rows, rows[1:]):
+        motion = second if t1 >= replan_time else first
+        expected = motion.evaluate(np.array([t1]))[:3, 0]
+        where = f'at t = start + {t1 - start:.4f} s (replan at {replan_time - start:.4f} s)'
+        assert np.allclose((p1[j], v1[j], a1[j]), expected, rtol=0.0, atol=TIGHT), where
+        dt = t1 - t0
+        assert abs(v1[j]) <= limits.max_velocity * scale, where
+        assert abs(a1[j]) <= limits.max_acceleration * scale, where
+        assert abs(p1[j] - p0[j]) <= limits.max_velocity * dt * scale + TIGHT, where
+        assert abs(v1[j] - v0[j]) <= limits.max_acceleration * dt * scale + TIGHT, where
+        assert abs(a1[j] - a0[j]) <= limits.max_jerk * dt * scale + TIGHT, (
+            where, (a1[j] - a0[j]) / dt)
+    assert rows[-1][1][j] == pytest.approx(-0.5, abs=TIGHT)
+    assert second.limit_violations() == ()
+    # the stream crossed the switch while moving fast (it did not restart from rest)
+    assert any(t < replan_time for t, *_ in rows) and any(t > replan_time for t, *_ in rows)
+    assert abs(second.evaluate(np.array([replan_time]))[1, 0]) > 0.1
+
+
+def test_planned_trajectory_is_valid_for_a_joint_trajectory_controller(harness):
+    harness.send_and_wait(['shoulder_pan', 'wrist'], [0.7, -1.2])
+    motions = harness.node.motions
+    goal_time = harness.node._last_goal_time
+    # a late subscriber still gets the last plan (transient local, depth 1)
+    late = []
+    harness.probe.create_subscription(JointTrajectory, 'trajectory_generator/planned_trajectory',
+                                      late.append, PLANNED_TRAJECTORY_QOS)
+    assert harness.wait_for(lambda: late)
+    plan = late[-1]
+    assert list(plan.joint_names) == NAMES
+    assert seconds(plan.header.stamp) == goal_time  # the instant the goal was planned at
+    times = np.array([duration_seconds(p.time_from_start) for p in plan.points])
+    assert times[0] > 0.0 and np.all(np.diff(times) > 0.0)
+    assert np.allclose(np.diff(times), 1.0 / 500.0, atol=2e-9)
+    end = max(m.end_time for m in motions.values())
+    assert goal_time + times[-1] >= end - 1e-9
+    assert goal_time + times[-2] < end
+    final = plan.points[-1]
+    assert list(final.velocities) == [0.0] * 4
+    assert list(final.accelerations) == [0.0] * 4
+    assert final.positions[0] == pytest.approx(0.7, abs=TIGHT)
+    assert final.positions[3] == pytest.approx(-1.2, abs=TIGHT)
+    for point, offset in zip(plan.points[::25], times[::25]):
+        assert len(point.positions) == len(point.velocities) == len(point.accelerations) == 4
+        for j, name in enumerate(NAMES):
+            expected = motions[name].evaluate(np.array([goal_time + offset]))[:3, 0]
+            actual = (point.positions[j], point.velocities[j], point.accelerations[j])
+            assert np.allclose(actual, expected, atol=1e-7)
+
+
+def test_parameter_change_waits_for_the_next_goal_from_rest(harness):
+    node = harness.node
+    harness.send_and_wait(['elbow'], [1.0])
+    moving = node.motions['elbow']
+    assert moving.smoothing is not None  # damped_jerk
+    result = node.set_parameters([Parameter('profile', value='ruckig')])[0]
+    assert result.successful, result.reason
+    assert node.config.profile == 'ruckig'
+    assert node.motions['elbow'] is moving  # the motion in progress is untouched
+    harness.send_and_wait(['elbow'], [0.5])  # while moving: same filter chain, replanned
+    replanned = node.motions['elbow']
+    assert replanned.smoothing is moving.smoothing
+    assert harness.wait_for(lambda: node._now() > replanned.end_time, timeout=10.0)
+    harness.send_and_wait(['elbow'], [-0.5])  # from rest: the new parameters
+    assert node.motions['elbow'].smoothing is None
+    assert node.motions['elbow'].planner.family == 'ruckig'
+
+
+def test_diagnostics_report_state(harness):
+    status, values = harness.last_status()
+    assert status.message.startswith('idle') and status.level == status.OK
+    assert values['profile'] == 'damped_jerk' and values['shaper'] == 'zv'
+    assert values['last_goal_rejected'] == 'false'
+    harness.send_and_wait(['elbow'], [1.2])
+    assert harness.wait_for(lambda: harness.last_status()[0].message.startswith('moving'),
+                            timeout=3.0)
+    status, values = harness.last_status()
+    assert status.message.startswith('moving') and 'elbow' in values['moving_joints']
+    assert float(values['planned_duration_s']) > 0.1
+    assert values['planner.elbow'].startswith('damped_jerk')
+    # and periodically, back to idle at the end
+    assert harness.wait_for(lambda: harness.last_status()[0].message.startswith('idle'),
+                            timeout=float(values['planned_duration_s']) + 3.0)
+
+
+def test_launch_file_describes_both_nodes():
+    launch = pytest.importorskip('launch')
+    pytest.importorskip('launch_ros')
+    import importlib.util
+    spec = importlib.util.spec_from_file_location('launch_file',
+                                                  ROOT / 'launch' / 'vibration_shaping.launch.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert isinstance(module.generate_launch_description(), launch.LaunchDescription)
+
+
+# ---- the installed executable ------------------------------------------------------------------
+
+
+def _installed_executable(monkeypatch, name):
+    """Find `name` as `ros2 run vibration_shaping_ros NAME` does; skip without an install."""
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+
+    try:
+        prefix = get_package_prefix(PACKAGE)
+    except (PackageNotFoundError, ValueError):
+        fallback = ROOT / '.ws' / 'install' / PACKAGE
+        if not (fallback / 'share' / 'ament_index' / 'resource_index' / 'packages'
+                / PACKAGE).is_file():
+            pytest.skip('no colcon install of the package (run scripts/setup_env.sh)')
+        monkeypatch.setenv('AMENT_PREFIX_PATH', os.pathsep.join(
+            filter(None, [str(fallback), os.environ.get('AMENT_PREFIX_PATH')])))
+        prefix = get_package_prefix(PACKAGE)
+    matches = []
+    for folder, _, files in os.walk(os.path.join(prefix, 'lib', PACKAGE)):
+        for file in files:
+            path = os.path.join(folder, file)
+            if file == name and os.access(path, os.X_OK):
+                matches.append(path)
+    assert len(matches) == 1, f'{name} in {prefix}: {matches}'
+    env = dict(os.environ)
+    # what sourcing the workspace does: its Python packages ahead of everything else
+    site = sorted(Path(prefix).glob('lib/python*/site-packages'))
+    env['PYTHONPATH'] = os.pathsep.join(
+        filter(None, [str(p) for p in site] + [os.environ.get('PYTHONPATH')]))
+    env['PYTHONUNBUFFERED'] = '1'
+    return matches[0], env
+
+
+def test_installed_executable_end_to_end(rclpy_context, monkeypatch, tmp_path):
+    executable, env = _installed_executable(monkeypatch, 'trajectory_generator')
+    out, err = open(tmp_path / 'stdout', 'w+'), open(tmp_path / 'stderr', 'w+')
+    namespace = unique_namespace()
+    # the namespace also checks that the YAML's node sections match a namespaced node
+    process = subprocess.Popen([executable, '--ros-args', '--params-file', str(CONFIG),
+                                '-r', f'__ns:={namespace}'],
+                               cwd=tmp_path, env=env, stdout=out, stderr=err)
+    probe = Node('e2e_probe', context=rclpy_context, namespace=namespace)
+    setpoints, plans = [], []
+    probe.create_subscription(JointTrajectory, 'joint_trajectory', setpoints.append, 100)
+    probe.create_subscription(JointTrajectory, 'trajectory_generator/planned_trajectory',
+                              plans.append, PLANNED_TRAJECTORY_QOS)
+    goal_pub = probe.create_publisher(JointState, 'trajectory_generator/goal', 10)
+    executor = make_executor(rclpy_context)
+    executor.add_node(probe)
+
+    def spin_until(predicate, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not predicate():
+            assert process.poll() is None, 'the executable exited early'
+            executor.spin_once(timeout_sec=0.02)
+        return predicate()
+
+    def elbow_at(target):
+        return bool(setpoints) and abs(setpoints[-1].points[0].positions[2] - target) < TIGHT
+
+    def output():
+        out.seek(0)
+        err.seek(0)
+        return out.read() + err.read()
+
+    try:
+        assert spin_until(lambda: goal_pub.get_subscription_count() > 0 and setpoints, 30.0), \
+            'no setpoints from the installed node'
+        assert list(setpoints[-1].joint_names) == NAMES
+        goal_pub.publish(JointState(name=['elbow'], position=[0.5]))
+        assert spin_until(lambda: plans and elbow_at(0.5), 15.0), output()
+        assert plans[-1].points[-1].positions[2] == pytest.approx(0.5, abs=TIGHT)
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=15.0) == 0, output()
+        text = output()
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        executor.shutdown()
+        probe.destroy_node()
+        out.close()
+        err.close()
+    assert 'Traceback' not in text, text
+    assert 'goal elbow=0.5' in text, text
+    assert 'profile=damped_jerk shaper=zv rate_hz=500' in text, text  # its YAML section
+
+
+def test_installed_executable_refuses_bad_parameters(monkeypatch, tmp_path):
+    executable, env = _installed_executable(monkeypatch, 'trajectory_generator')
+    config = load_config()
+    config[GENERIC]['ros__parameters']['joints']['elbow']['damping_ratios'] = [1.5]
+    result = subprocess.run([executable, '--ros-args', '--params-file',
+                             str(write_config(tmp_path, config))],
+                            cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
+    output = result.stdout + result.stderr
+    assert result.returncode == 1, output
+    assert 'Traceback' not in output, output
+    assert "invalid parameter 'joints.elbow.damping_ratios'" in output
+    assert sum('invalid parameter' in line for line in output.splitlines()) == 1
+
+
+if __name__ == '__main__':
+    sys.exit(pytest.main([__file__, '-v']))

@@ -1,0 +1,604 @@
+"""
+ROS parameters <-> core objects, shared by the trajectory_generator and flexible_axis_sim nodes.
+
+The joint description (the same for both nodes, usually in a ``/**`` YAML section)::
+
+    joint_names: [shoulder_pan, elbow]
+    joints:
+      elbow:
+        frequencies_hz: [6.0, 17.5]     # parallel arrays: one entry per mode
+        damping_ratios: [0.03, 0.08]
+        max_velocity: 1.5               # generator only (with_limits=True)
+        max_acceleration: 4.0
+        max_jerk: 40.0
+        min_position: -2.5              # optional
+        max_position: 2.5               # optional
+
+Every value is checked by the core constructors (Mode, JointLimits, MotionPlanner), which raise
+ValueError with a message; this module only names the parameter at fault (ParameterError) and
+wires the checks to ROS: at start-up (declare_* then *_from_node raise ParameterError) and on
+``set_parameters`` (ParameterGuard: the change is refused with the reason, or accepted and
+handed to the node as a new, fully built configuration).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
+
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from vibration_shaping_ros.core.limits import JointLimits, Mode
+
+#: Per-joint parameter suffixes (``joints.<name>.<suffix>``).
+MODE_KEYS = ('frequencies_hz', 'damping_ratios')
+LIMIT_KEYS = ('max_velocity', 'max_acceleration', 'max_jerk')
+BOUND_KEYS = ('min_position', 'max_position')
+
+#: Profiles and shapers the generator knows (the core has the last word: see _planner_names).
+PROFILE_NAMES = ('ruckig', 'trapezoid', 'cubic', 'quintic', 'jerk_limited', 'damped_jerk',
+                 'auto')
+SHAPER_NAMES = ('none', 'zv', 'mzv', 'zvd', 'zvdd', 'ei', '2hump_ei', '3hump_ei')
+
+DEFAULT_RATE_HZ = 500.0
+DEFAULT_PROFILE = 'damped_jerk'
+DEFAULT_SHAPER = 'none'
+
+_TYPE_NAMES = {
+    Parameter.Type.DOUBLE: 'a double (write 1.0, not 1)',
+    Parameter.Type.DOUBLE_ARRAY: 'an array of doubles (write [1.0, 2.0], not [1, 2])',
+    Parameter.Type.STRING: 'a string',
+    Parameter.Type.STRING_ARRAY: 'an array of strings',
+}
+
+
+class ParameterError(ValueError):
+    """A parameter value the core refused; ``str()`` names the parameter and the reason."""
+
+    def __init__(self, parameter: str, reason: str) -> None:
+        super().__init__(f"invalid parameter '{parameter}': {reason}")
+        self.parameter = parameter
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class JointConfig:
+    """One joint as the parameters describe it (limits is None when not asked for)."""
+
+    name: str
+    modes: Tuple[Mode, ...]
+    limits: Optional[JointLimits] = None
+
+
+@dataclass(frozen=True)
+class GeneratorConfig:
+    """Everything the trajectory generator plans with; built only from valid values."""
+
+    joints: Tuple[JointConfig, ...]
+    rate_hz: float
+    profile: str
+    shaper: str
+    initial_positions: Tuple[float, ...]
+    planners: Mapping[str, Any]  # joint name -> core MotionPlanner
+
+    @property
+    def joint_names(self) -> Tuple[str, ...]:
+        """Joint names in parameter order."""
+        return tuple(joint.name for joint in self.joints)
+
+    def joint(self, name: str) -> JointConfig:
+        """Return the configuration of joint `name`."""
+        for joint in self.joints:
+            if joint.name == name:
+                return joint
+        raise KeyError(name)
+
+    def describe(self) -> str:
+        """One line for logs and diagnostics."""
+        planners = '; '.join(f'{name}: {_describe(planner)}'
+                             for name, planner in self.planners.items())
+        return (f'profile={self.profile} shaper={self.shaper} rate_hz={self.rate_hz:g} '
+                f'[{planners}]')
+
+
+def _describe(planner: Any) -> str:
+    describe = getattr(planner, 'describe', None)
+    return describe() if callable(describe) else repr(planner)
+
+
+# ---------------------------------------------------------------------------------------------
+# declaration
+
+
+def _descriptor(type_: Parameter.Type, description: str, constraints: str = '',
+                read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(type=type_.value, description=description,
+                               additional_constraints=constraints, read_only=read_only)
+
+
+def joint_parameter(joint: str, key: str) -> str:
+    """Return the full parameter name of `key` for `joint` (``joints.<joint>.<key>``)."""
+    return f'joints.{joint}.{key}'
+
+
+def _declare(node: Node, name: str, type_: Parameter.Type, descriptor: ParameterDescriptor,
+             default: Any = None) -> None:
+    """Declare one statically typed parameter; a bad override becomes a ParameterError."""
+    try:
+        node.declare_parameter(name, type_ if default is None else default, descriptor)
+    except InvalidParameterTypeException as error:
+        raise ParameterError(name, f'must be {_TYPE_NAMES.get(type_, type_.name)}; '
+                                   f'got {_override_text(node, name, error)}') from None
+    except InvalidParameterValueException as error:
+        raise ParameterError(name, str(error)) from None
+
+
+def _override_text(node: Node, name: str, error: Exception) -> str:
+    override = getattr(node, '_parameter_overrides', {}).get(name)
+    if override is None:
+        return str(error)
+    return f'{override.value!r} ({override.type_.name})'
+
+
+def declare_joint_parameters(node: Node, with_limits: bool = True) -> List[str]:
+    """
+    Declare ``joint_names`` then, for each name, ``joints.<name>.*``; return the names.
+
+    The per-joint names depend on ``joint_names``, so they can only be declared once it is read;
+    ``joint_names`` is therefore read-only. Raises ParameterError.
+    """
+    _declare(node, 'joint_names', Parameter.Type.STRING_ARRAY, _descriptor(
+        Parameter.Type.STRING_ARRAY,
+        'Names of the joints, in the order of every published message; each one is '
+        'described by the parameters joints.<name>.*',
+        'non-empty, unique names; read-only', read_only=True))
+    names = [str(name) for name in (_value(node, 'joint_names') or [])]
+    _check_joint_names(names)
+    for joint in names:
+        _declare(node, joint_parameter(joint, 'frequencies_hz'), Parameter.Type.DOUBLE_ARRAY,
+                 _descriptor(Parameter.Type.DOUBLE_ARRAY,
+                             f'Natural frequencies (Hz) of the modes of joint {joint}',
+                             'each > 0; same length as damping_ratios; may be empty'))
+        _declare(node, joint_parameter(joint, 'damping_ratios'), Parameter.Type.DOUBLE_ARRAY,
+                 _descriptor(Parameter.Type.DOUBLE_ARRAY,
+                             f'Damping ratios of the modes of joint {joint}, parallel to '
+                             'frequencies_hz (default: zeros)',
+                             'each in [0, 1); same length as frequencies_hz'))
+        if not with_limits:
+            continue
+        for key, text in (('max_velocity', 'Velocity limit (unit/s)'),
+                          ('max_acceleration', 'Acceleration limit (unit/s^2)'),
+                          ('max_jerk', 'Jerk limit (unit/s^3); .inf for none')):
+            _declare(node, joint_parameter(joint, key), Parameter.Type.DOUBLE,
+                     _descriptor(Parameter.Type.DOUBLE, f'{text} of joint {joint}', '> 0'))
+        for key, text in (('min_position', 'Lower position bound'),
+                          ('max_position', 'Upper position bound')):
+            _declare(node, joint_parameter(joint, key), Parameter.Type.DOUBLE,
+                     _descriptor(Parameter.Type.DOUBLE, f'{text} of joint {joint} (optional)',
+                                 'finite; min_position <= max_position'))
+    return names
+
+
+def declare_generator_parameters(node: Node) -> List[str]:
+    """Declare every parameter of the trajectory generator; return the joint names."""
+    names = declare_joint_parameters(node, with_limits=True)
+    _declare(node, 'rate_hz', Parameter.Type.DOUBLE, _descriptor(
+        Parameter.Type.DOUBLE, 'Rate (Hz) of the joint_trajectory stream and of the samples '
+        'of planned_trajectory', '> 0; read-only', read_only=True), default=DEFAULT_RATE_HZ)
+    _declare(node, 'profile', Parameter.Type.STRING, _descriptor(
+        Parameter.Type.STRING, 'Reference profile of each motion',
+        'one of ' + ', '.join(PROFILE_NAMES)), default=DEFAULT_PROFILE)
+    _declare(node, 'shaper', Parameter.Type.STRING, _descriptor(
+        Parameter.Type.STRING, 'Input shaper applied to the reference (over all the modes of '
+        'each joint)', 'one of ' + ', '.join(SHAPER_NAMES)), default=DEFAULT_SHAPER)
+    _declare(node, 'initial_positions', Parameter.Type.DOUBLE_ARRAY, _descriptor(
+        Parameter.Type.DOUBLE_ARRAY, 'Positions held at start-up, parallel to joint_names '
+        '(default: zeros)', 'one per joint, inside the position bounds; read-only',
+        read_only=True))
+    return names
+
+
+# ---------------------------------------------------------------------------------------------
+# values -> core objects
+
+
+def _value(node: Node, name: str) -> Any:
+    """Return the value of a declared parameter, None when it was declared without one."""
+    try:
+        value = node.get_parameter(name).value
+    except ParameterUninitializedException:
+        return None
+    return value
+
+
+def parameter_values(node: Node, names: Iterable[str]) -> Dict[str, Any]:
+    """Return the current values of `names` (None for unset ones); arrays as lists."""
+    values = {}
+    for name in names:
+        value = _value(node, name)
+        if value is not None and not isinstance(value, (str, bool, int, float)):
+            value = list(value)
+        values[name] = value
+    return values
+
+
+def joint_parameter_names(names: Sequence[str], with_limits: bool = True) -> List[str]:
+    """Return every per-joint parameter name for `names`."""
+    keys = MODE_KEYS + (LIMIT_KEYS + BOUND_KEYS if with_limits else ())
+    return [joint_parameter(joint, key) for joint in names for key in keys]
+
+
+def generator_parameter_names(names: Sequence[str]) -> List[str]:
+    """Return every parameter name of the trajectory generator."""
+    return (['joint_names'] + joint_parameter_names(names)
+            + ['rate_hz', 'profile', 'shaper', 'initial_positions'])
+
+
+def _check_joint_names(names: Sequence[str]) -> None:
+    if not names:
+        raise ParameterError('joint_names', 'must name at least one joint')
+    seen = set()
+    for name in names:
+        if not name or name != name.strip():
+            raise ParameterError('joint_names', f'invalid joint name {name!r}')
+        if name in seen:
+            raise ParameterError('joint_names', f'joint {name!r} listed twice')
+        seen.add(name)
+
+
+def _required(values: Mapping[str, Any], name: str) -> Any:
+    value = values.get(name)
+    if value is None:
+        raise ParameterError(name, 'is required')
+    return value
+
+
+def _modes(values: Mapping[str, Any], joint: str) -> Tuple[Mode, ...]:
+    f_name = joint_parameter(joint, 'frequencies_hz')
+    z_name = joint_parameter(joint, 'damping_ratios')
+    frequencies = list(values.get(f_name) or [])
+    dampings = values.get(z_name)
+    dampings = [0.0] * len(frequencies) if dampings is None else list(dampings)
+    # Attribute each entry to its own array before pairing them.
+    for frequency in frequencies:
+        try:
+            Mode(frequency, 0.0)
+        except ValueError as error:
+            raise ParameterError(f_name, str(error)) from None
+    for damping in dampings:
+        try:
+            Mode(1.0, damping)
+        except ValueError as error:
+            raise ParameterError(z_name, str(error)) from None
+    if len(frequencies) != len(dampings):
+        raise ParameterError(z_name, f'has {len(dampings)} entries but {f_name} has '
+                                     f'{len(frequencies)} (parallel arrays; change both '
+                                     'together with set_parameters_atomically)')
+    return tuple(Mode(f, z) for f, z in zip(frequencies, dampings))
+
+
+def _limits(values: Mapping[str, Any], joint: str) -> JointLimits:
+    kwargs = {key: _required(values, joint_parameter(joint, key)) for key in LIMIT_KEYS}
+    kwargs.update({key: values.get(joint_parameter(joint, key)) for key in BOUND_KEYS})
+    try:
+        return JointLimits(**kwargs)
+    except ValueError as error:
+        message = str(error)
+        # The core names the field first ('max_velocity must be ...', 'min_position ... >').
+        key = next((key for key in LIMIT_KEYS + BOUND_KEYS if message.startswith(key)),
+                   'max_velocity')
+        raise ParameterError(joint_parameter(joint, key), message) from None
+
+
+def joints_from_values(values: Mapping[str, Any],
+                       with_limits: bool = True) -> Tuple[JointConfig, ...]:
+    """Build the joint description from parameter values; raises ParameterError."""
+    names = [str(name) for name in (values.get('joint_names') or [])]
+    _check_joint_names(names)
+    return tuple(JointConfig(name=joint, modes=_modes(values, joint),
+                             limits=_limits(values, joint) if with_limits else None)
+                 for joint in names)
+
+
+def joints_from_node(node: Node, with_limits: bool = True) -> Tuple[JointConfig, ...]:
+    """Build the joint description from a node's declared parameters."""
+    names = [str(name) for name in (_value(node, 'joint_names') or [])]
+    values = parameter_values(node, ['joint_names']
+                              + joint_parameter_names(names, with_limits))
+    return joints_from_values(values, with_limits)
+
+
+def _planner_names() -> Tuple[Optional[Sequence[str]], Optional[Sequence[str]]]:
+    """Return the profile and shaper names the core knows, when it publishes them."""
+    profiles = shapers = None
+    try:
+        from vibration_shaping_ros.core import methods
+        profiles = getattr(methods, 'PROFILES', None)
+    except ImportError:  # pragma: no cover - core incomplete
+        pass
+    try:
+        from vibration_shaping_ros.core import shapers as shaper_module
+        shapers = getattr(shaper_module, 'SHAPERS', None)
+    except ImportError:  # pragma: no cover - core incomplete
+        pass
+    return profiles, shapers
+
+
+def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
+    """Build (and so validate) the generator's whole configuration; raises ParameterError."""
+    from vibration_shaping_ros.core.methods import MotionPlanner
+
+    joints = joints_from_values(values, with_limits=True)
+    rate_hz = values.get('rate_hz')
+    rate_hz = DEFAULT_RATE_HZ if rate_hz is None else rate_hz
+    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0.0):
+        raise ParameterError('rate_hz', f'must be finite and > 0, got {rate_hz!r}')
+    profile = str(values.get('profile') or DEFAULT_PROFILE)
+    shaper = str(values.get('shaper') or DEFAULT_SHAPER)
+    known_profiles, known_shapers = _planner_names()
+    if known_profiles is not None and profile not in set(known_profiles) | {'auto'}:
+        raise ParameterError('profile', f'unknown profile {profile!r} (choose from '
+                                        f'{", ".join(sorted(known_profiles))})')
+    if known_shapers is not None and shaper != 'none' and shaper not in known_shapers:
+        raise ParameterError('shaper', f'unknown shaper {shaper!r} (choose from none, '
+                                       f'{", ".join(sorted(known_shapers))})')
+
+    initial = values.get('initial_positions')
+    initial = [0.0] * len(joints) if not initial else [float(x) for x in initial]
+    if len(initial) != len(joints):
+        raise ParameterError('initial_positions', f'has {len(initial)} entries but joint_names '
+                                                  f'has {len(joints)}')
+    for joint, position in zip(joints, initial):
+        try:
+            joint.limits.check_position(position)
+        except ValueError as error:
+            raise ParameterError('initial_positions', f'joint {joint.name!r}: {error}') from None
+
+    planners = {}
+    for joint in joints:
+        try:
+            planners[joint.name] = MotionPlanner(profile=profile, shaper=shaper,
+                                                 limits=joint.limits, modes=joint.modes)
+        except ValueError as error:
+            text = str(error)
+            if (known_profiles is None and 'profile' in text) or (
+                    known_profiles is not None and profile not in known_profiles):
+                parameter = 'profile'
+            elif known_shapers is None and 'shaper' in text:
+                parameter = 'shaper'
+            elif not joint.modes and 'mode' in text:
+                parameter = joint_parameter(joint.name, 'frequencies_hz')
+            else:
+                parameter = f'joints.{joint.name}'
+            raise ParameterError(parameter, f'joint {joint.name!r} with profile {profile!r} '
+                                            f'and shaper {shaper!r}: {text}') from None
+    return GeneratorConfig(joints=joints, rate_hz=float(rate_hz), profile=profile,
+                           shaper=shaper, initial_positions=tuple(initial), planners=planners)
+
+
+def generator_config_from_node(node: Node) -> GeneratorConfig:
+    """Build the generator's configuration from a node's declared parameters."""
+    names = [str(name) for name in (_value(node, 'joint_names') or [])]
+    return generator_config_from_values(parameter_values(node, generator_parameter_names(names)))
+
+
+# ---------------------------------------------------------------------------------------------
+# run-time changes
+
+
+class ParameterGuard:
+    """
+    Refuse invalid ``set_parameters`` with a reason; hand valid ones over as a new config.
+
+    `build(values)` turns the full set of parameter values into a configuration (raising
+    ValueError when they are invalid). A change is checked by building the configuration of
+    the current values overlaid with the changed ones; when it builds, the change is accepted
+    and, once ROS has stored it, `apply(config)` receives the configuration.
+    """
+
+    def __init__(self, node: Node, names: Sequence[str],
+                 build: Callable[[Mapping[str, Any]], Any],
+                 apply: Callable[[Any], None]) -> None:
+        self._node = node
+        self._names = list(names)
+        self._build = build
+        self._apply = apply
+        self._pending = None
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
+
+    def _on_set(self, parameters: List[Parameter]) -> SetParametersResult:
+        values = parameter_values(self._node, self._names)
+        for parameter in parameters:
+            if parameter.name not in values:
+                continue  # not ours (use_sim_time ...)
+            value = parameter.value
+            if value is not None and not isinstance(value, (str, bool, int, float)):
+                value = list(value)
+            values[parameter.name] = value
+        try:
+            self._pending = self._build(values)
+        except ValueError as error:
+            self._pending = None
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, parameters: List[Parameter]) -> None:
+        if self._pending is None or not any(p.name in self._names for p in parameters):
+            return
+        config, self._pending = self._pending, None
+        self._apply(config)
+
+
+# ---------------------------------------------------------------------------------------------
+# flexible_axis_sim
+#
+# The simulator reads the same joint description (joint_names, joints.<name>.frequencies_hz /
+# damping_ratios; the limits are not its business) and, per joint, optionally the mass chain
+# of eq. 1, which then replaces the modes:
+#
+#     joints:
+#       elbow:
+#         masses: [2.0, 0.5]          # kg (or kg m^2), m_1..m_n after the actuator
+#         stiffnesses: [800.0, 300.0] # N/m (N m/rad), k_i ties mass i to mass i-1
+#         dampings: [1.0, 0.2]        # N s/m (N m s/rad); default zeros
+
+
+#: Per-joint mass-chain parameter suffixes of the simulator (parallel arrays).
+CHAIN_KEYS = ('masses', 'stiffnesses', 'dampings')
+
+DEFAULT_SIM_RATE_HZ = 1000.0
+DEFAULT_SIM_DELAY_S = 0.01
+DEFAULT_SIM_GAP_TIMEOUT_S = 0.5
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything the flexible-axis simulator runs with; built only from valid values."""
+
+    joints: Tuple[JointConfig, ...]  # modes of the plant (from the chain's eigenvalues)
+    rate_hz: float
+    delay_s: float
+    gap_timeout_s: float
+    plants: Mapping[str, Any]  # joint name -> core FlexibleAxis, None for a rigid joint
+    chains: Mapping[str, Optional[Tuple[Tuple[float, ...], ...]]]  # name -> (m, k, d) or None
+
+    @property
+    def joint_names(self) -> Tuple[str, ...]:
+        """Joint names in parameter order."""
+        return tuple(joint.name for joint in self.joints)
+
+    def describe(self) -> str:
+        """One line for logs."""
+        parts = []
+        for joint in self.joints:
+            modes = ', '.join(f'{mode.frequency_hz:.4g} Hz z={mode.damping:.3g}'
+                              for mode in joint.modes) or 'rigid'
+            source = 'mass chain: ' if self.chains.get(joint.name) else ''
+            parts.append(f'{joint.name}: {source}{modes}')
+        return (f'rate_hz={self.rate_hz:g} delay_s={self.delay_s:g} '
+                f'gap_timeout_s={self.gap_timeout_s:g} [{"; ".join(parts)}]')
+
+
+def declare_sim_parameters(node: Node) -> List[str]:
+    """Declare every parameter of the flexible-axis simulator; return the joint names."""
+    names = declare_joint_parameters(node, with_limits=False)
+    for joint in names:
+        for key, text in (('masses', 'Masses m_1..m_n of the chain after the actuator '
+                                     '(eq. 1; kg or kg m^2); if given they replace the modes'),
+                          ('stiffnesses', 'Stiffnesses k_1..k_n, k_i between mass i-1 and i '
+                                          '(N/m or N m/rad), parallel to masses'),
+                          ('dampings', 'Dampings d_1..d_n parallel to stiffnesses (N s/m or '
+                                       'N m s/rad; default: zeros)')):
+            _declare(node, joint_parameter(joint, key), Parameter.Type.DOUBLE_ARRAY,
+                     _descriptor(Parameter.Type.DOUBLE_ARRAY, f'{text}, joint {joint}',
+                                 'masses and stiffnesses > 0, dampings >= 0, same lengths; '
+                                 'every mode of the chain underdamped'))
+    _declare(node, 'rate_hz', Parameter.Type.DOUBLE, _descriptor(
+        Parameter.Type.DOUBLE, 'Rate (Hz) of the published states; their stamps are the '
+        'multiples of 1/rate_hz', '> 0; read-only', read_only=True), default=DEFAULT_SIM_RATE_HZ)
+    _declare(node, 'delay_s', Parameter.Type.DOUBLE, _descriptor(
+        Parameter.Type.DOUBLE, 'The state of instant now - delay_s is published (a few '
+        'setpoint periods: the setpoint after it must have arrived for the state to be exact)',
+        '>= 0; read-only', read_only=True), default=DEFAULT_SIM_DELAY_S)
+    _declare(node, 'gap_timeout_s', Parameter.Type.DOUBLE, _descriptor(
+        Parameter.Type.DOUBLE, 'Without a new setpoint for this long the actuator rests at '
+        'the last setpoint position', '> 0; read-only', read_only=True),
+        default=DEFAULT_SIM_GAP_TIMEOUT_S)
+    return names
+
+
+def sim_parameter_names(names: Sequence[str]) -> List[str]:
+    """Every parameter name of the flexible-axis simulator."""
+    return (['joint_names'] + joint_parameter_names(names, with_limits=False)
+            + [joint_parameter(joint, key) for joint in names for key in CHAIN_KEYS]
+            + ['rate_hz', 'delay_s', 'gap_timeout_s'])
+
+
+def _chain(values: Mapping[str, Any], joint: str) -> Optional[Tuple[Tuple[float, ...], ...]]:
+    """Return the mass chain (masses, stiffnesses, dampings) of `joint`, None if not given."""
+    arrays = {key: list(values.get(joint_parameter(joint, key)) or []) for key in CHAIN_KEYS}
+    if not any(arrays.values()):
+        return None
+    masses_name = joint_parameter(joint, 'masses')
+    if not arrays['masses']:
+        given = next(key for key in CHAIN_KEYS if arrays[key])
+        raise ParameterError(masses_name, f'is required with {joint_parameter(joint, given)}')
+    if not arrays['dampings']:
+        arrays['dampings'] = [0.0] * len(arrays['masses'])
+    for key in ('stiffnesses', 'dampings'):
+        if len(arrays[key]) != len(arrays['masses']):
+            raise ParameterError(joint_parameter(joint, key),
+                                 f'has {len(arrays[key])} entries but {masses_name} has '
+                                 f'{len(arrays["masses"])} (parallel arrays)')
+    return tuple(tuple(float(x) for x in arrays[key]) for key in CHAIN_KEYS)
+
+
+def _plant(values: Mapping[str, Any], joint: JointConfig) -> Tuple[Any, Optional[tuple]]:
+    """(core FlexibleAxis or None for a rigid joint, chain or None) of one joint."""
+    from vibration_shaping_ros.core.flexible_axis import FlexibleAxis
+
+    chain = _chain(values, joint.name)
+    if chain is None:
+        if not joint.modes:
+            return None, None
+        try:
+            return FlexibleAxis.from_modes(joint.modes), None
+        except ValueError as error:  # pragma: no cover - Mode is already valid
+            raise ParameterError(joint_parameter(joint.name, 'frequencies_hz'),
+                                 str(error)) from None
+    try:
+        return FlexibleAxis.from_mass_chain(*chain), chain
+    except ValueError as error:
+        # The core checks the whole chain; name the first array holding an offending entry.
+        masses, stiffnesses, dampings = chain
+        if not all(math.isfinite(x) and x > 0.0 for x in masses):
+            key = 'masses'
+        elif not all(math.isfinite(x) and x > 0.0 for x in stiffnesses):
+            key = 'stiffnesses'
+        else:
+            key = 'dampings'  # negative, or too large: a mode is no longer underdamped
+        reason = ' '.join(str(error).split())  # one line (the core may print an array)
+        raise ParameterError(joint_parameter(joint.name, key), reason) from None
+
+
+def _positive(values: Mapping[str, Any], name: str, default: float,
+              allow_zero: bool = False) -> float:
+    value = values.get(name)
+    value = default if value is None else value
+    if not (isinstance(value, (int, float)) and math.isfinite(value)
+            and (value >= 0.0 if allow_zero else value > 0.0)):
+        raise ParameterError(name, f'must be finite and {">=" if allow_zero else ">"} 0, '
+                                   f'got {value!r}')
+    return float(value)
+
+
+def sim_config_from_values(values: Mapping[str, Any]) -> SimConfig:
+    """Build (and so validate) the simulator's whole configuration; raises ParameterError."""
+    joints = joints_from_values(values, with_limits=False)
+    plants, chains, described = {}, {}, []
+    for joint in joints:
+        plant, chain = _plant(values, joint)
+        plants[joint.name] = plant
+        chains[joint.name] = chain
+        modes = joint.modes if chain is None else tuple(plant.modes)
+        described.append(JointConfig(name=joint.name, modes=modes))
+    return SimConfig(joints=tuple(described),
+                     rate_hz=_positive(values, 'rate_hz', DEFAULT_SIM_RATE_HZ),
+                     delay_s=_positive(values, 'delay_s', DEFAULT_SIM_DELAY_S, allow_zero=True),
+                     gap_timeout_s=_positive(values, 'gap_timeout_s',
+                                             DEFAULT_SIM_GAP_TIMEOUT_S),
+                     plants=plants, chains=chains)
+
+
+def sim_config_from_node(node: Node) -> SimConfig:
+    """Build the simulator's configuration from a node's declared parameters."""
+    names = [str(name) for name in (_value(node, 'joint_names') or [])]
+    return sim_config_from_values(parameter_values(node, sim_parameter_names(names)))
