@@ -23,6 +23,8 @@ set -u
 # The venv is itself an ament prefix (rclpy, the message packages, ament_flake8 ...).
 export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:+$AMENT_PREFIX_PATH:}$VIRTUAL_ENV"
 export PYTHONDONTWRITEBYTECODE=1
+# BLAS threads make the many small matrix exponentials of the simulator far slower here.
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 # Keep DDS traffic on this machine; each test picks its own ROS_DOMAIN_ID (test/conftest.py).
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 

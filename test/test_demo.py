@@ -1,0 +1,59 @@
+"""Smoke test of the demo (scripts/demo.sh runs `python -m vibration_shaping_ros.demo`)."""
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = 'vibration_shaping_ros'
+
+
+def demo_environment():
+    """Return the environment in which the demo finds the installed nodes, or skip."""
+    env = dict(os.environ, PYTHONUNBUFFERED='1')
+    env.setdefault('OPENBLAS_NUM_THREADS', '1')
+    install = ROOT / '.ws' / 'install' / PACKAGE
+    paths = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    marker = Path('share') / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
+    if not any((Path(p) / marker).is_file() for p in paths):
+        if not (install / marker).is_file():
+            pytest.skip('no colcon install of the package (run scripts/setup_env.sh)')
+        paths.insert(0, str(install))
+        site = [str(p) for p in sorted(install.glob('lib/python*/site-packages'))]
+        env['PYTHONPATH'] = os.pathsep.join(site + [env.get('PYTHONPATH', '')])
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join(paths)
+    return env
+
+
+def test_demo_quick(tmp_path, ros_domain_id):
+    pytest.importorskip('matplotlib')
+    output = tmp_path / 'out'
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'vibration_shaping_ros.demo', '--quick', '--output-dir',
+         str(output), '--domain-id', str(ros_domain_id)],
+        cwd=ROOT, env=demo_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True, start_new_session=True)
+    try:
+        text, _ = process.communicate(timeout=150)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)  # the demo and the nodes it started
+        text, _ = process.communicate()
+        pytest.fail(f'the demo did not finish in 150 s:\n{text}')
+    assert process.returncode == 0, text
+    assert 'Traceback' not in text, text
+    lines = text.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith('profile'))
+    rows = {line.split()[0]: line.split() for line in lines[header + 2:header + 4]}
+    assert set(rows) == {'ruckig', 'ruckig+zvd'}, text
+    for row in rows.values():
+        duration, residual = float(row[1]), float(row[2])
+        assert 0.3 < duration < 3.0 and 0.0 <= residual < 100.0, text
+    # the shaped move leaves far less vibration than the plain one
+    assert float(rows['ruckig+zvd'][2]) < 0.1 * float(rows['ruckig'][2]), text
+    assert text.count('stopped cleanly (SIGINT, exit 0)') == 2, text
+    png = output / 'deflection.png'
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert (output / '.gitignore').read_text().strip().endswith('*')
