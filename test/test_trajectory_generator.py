@@ -388,6 +388,25 @@ def test_stream_samples_the_core_motion_at_the_stamps(harness):
     assert _stream(harness.setpoints[-20:])[-1][1] == final[1]
 
 
+def test_goal_from_rest_is_streamed_from_its_first_instant(harness):
+    """Planning time never skips the start of a motion: the first moving setpoint is small."""
+    node = harness.node
+    start = node._now()
+    harness.send_and_wait(['elbow'], [1.2])
+    motion = node.motions['elbow']
+    assert motion.start_time >= start  # started when its plan was ready, not before
+    assert harness.wait_for(lambda: seconds(harness.setpoints[-1].header.stamp)
+                            > motion.start_time + 0.05)
+    rows = [row for row in _stream(harness.setpoints, since=start) if row[1][2] != 0.0]
+    first_time, first_positions = rows[0][0], rows[0][1]
+    # the first moving sample lies within the first moments of the motion: jerk-limited
+    # growth from rest bounds the position by j t^3 / 6 (a generous 50 ms of it here)
+    elapsed = first_time - motion.start_time
+    limits = node.config.planners['elbow'].limits
+    assert elapsed < 0.05 + 1e-9 or abs(first_positions[2]) <= limits.max_jerk * 0.05 ** 3 / 6
+    assert abs(first_positions[2]) <= limits.max_jerk * max(elapsed, 0.05) ** 3 / 6
+
+
 def test_goal_replaced_mid_motion_is_continuous_and_within_limits(harness):
     start = harness.node._now()
     harness.send_and_wait(['shoulder_lift'], [1.9])

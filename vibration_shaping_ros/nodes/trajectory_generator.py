@@ -127,6 +127,8 @@ class TrajectoryGenerator(Node):
         self._last_goal_time: Optional[float] = None
         self._planned_duration = 0.0
         self._planned_end = now
+        self._planned_generation = 0
+        self._planned_lock = threading.Lock()
 
         self._setpoint_pub = self.create_publisher(JointTrajectory, 'joint_trajectory', 10)
         self._planned_pub = self.create_publisher(JointTrajectory, '~/planned_trajectory',
@@ -187,11 +189,17 @@ class TrajectoryGenerator(Node):
         now = stamp.nanoseconds * 1e-9
         try:
             goal = parse_goal(message, self._config)
-            motions = self._plan(goal, now)
+            motions, fresh = self._plan(goal, now)
         except GoalRejected as error:
             self._reject(str(error))
             return
+        # A joint at rest can start when its plan is ready: no part of it is skipped by the
+        # stream while the callback plans (a moving joint is replanned from `now` on).
+        stamp = self.get_clock().now()
+        delay = stamp.nanoseconds * 1e-9 - now
+        motions.update({name: motions[name].delayed(delay) for name in fresh})
         self._motions.update(motions)
+        now += delay  # from here on: the instant the new motions take effect
         self._goals_accepted += 1
         self._last_rejection = None
         self._last_goal_time = now
@@ -200,11 +208,26 @@ class TrajectoryGenerator(Node):
         self.get_logger().info(
             'goal ' + ', '.join(f'{name}={position:.6g}' for name, position in goal.items())
             + f': {self._planned_duration:.3f} s')
-        self._planned_pub.publish(self.planned_trajectory(stamp))
         self._publish_diagnostics()
+        self._planned_generation += 1
+        threading.Thread(target=self._publish_planned, daemon=True,
+                         args=(self._planned_generation, dict(self._motions), stamp)).start()
 
-    def _plan(self, goal: Dict[str, float], now: float) -> Dict[str, object]:
-        """Plan the joints of `goal` (new motions, committed by the caller only if all plan)."""
+    def _publish_planned(self, generation: int, motions: Dict[str, object],
+                         stamp: RosTime) -> None:
+        """Build and publish ~/planned_trajectory off the executor (the stream goes on)."""
+        message = self.planned_trajectory(stamp, motions)
+        with self._planned_lock:
+            if generation == self._planned_generation and self.context.ok():
+                self._planned_pub.publish(message)
+
+    def _plan(self, goal: Dict[str, float],
+              now: float) -> Tuple[Dict[str, object], List[str]]:
+        """
+        Plan the joints of `goal`; return the new motions and the joints planned from rest.
+
+        The caller commits the motions only if every joint planned.
+        """
         motions = {}
         fresh = []
         stale = []
@@ -225,7 +248,7 @@ class TrajectoryGenerator(Node):
             self._reported_stale = self._generation
             self.get_logger().info(f'{", ".join(stale)} replanned while moving: the new '
                                    'parameters apply to the next goal from rest')
-        return motions
+        return motions, fresh
 
     def _reject(self, reason: str) -> None:
         self._goals_rejected += 1
@@ -247,7 +270,8 @@ class TrajectoryGenerator(Node):
             accelerations=states[2].tolist(), time_from_start=Duration())]
         self._setpoint_pub.publish(message)
 
-    def planned_trajectory(self, stamp: RosTime) -> JointTrajectory:
+    def planned_trajectory(self, stamp: RosTime,
+                           motions: Optional[Dict[str, object]] = None) -> JointTrajectory:
         """
         Sample every joint's motion from `stamp` until all rest, at rate_hz.
 
@@ -255,12 +279,13 @@ class TrajectoryGenerator(Node):
         sample at or after the end of the motion, at rest: time_from_start strictly increases
         and the final velocity is zero, as a joint_trajectory_controller requires.
         """
+        motions = self._motions if motions is None else motions
         start = stamp.nanoseconds * 1e-9
         period = 1.0 / self._config.rate_hz
-        end = max(motion.end_time for motion in self._motions.values())
+        end = max(motion.end_time for motion in motions.values())
         count = max(1, math.ceil((end - start) / period - 1e-9))
         offsets = period * np.arange(1, count + 1)
-        states = [self._motions[name].evaluate(start + offsets) for name in self._names]
+        states = [motions[name].evaluate(start + offsets) for name in self._names]
         message = JointTrajectory()
         message.header.stamp = stamp.to_msg()
         message.joint_names = list(self._names)
@@ -377,6 +402,9 @@ def _run(node_factory, name: str, args: Optional[Sequence[str]], stop: threading
 
 def main(args: Optional[Sequence[str]] = None) -> int:
     """Entry point of the trajectory_generator executable; returns the exit status."""
+    # The planned trajectory is built on a worker thread: hand the interpreter back to the
+    # setpoint timer often (the default switch interval, 5 ms, would delay ticks).
+    sys.setswitchinterval(2e-4)
     return run_node(TrajectoryGenerator, NODE_NAME, args)
 
 
