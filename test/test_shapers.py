@@ -1,4 +1,5 @@
-"""Tests of vibration_shaping_ros.core.shapers against independent references.
+"""
+Tests of vibration_shaping_ros.core.shapers against independent references.
 
 References: THEORY.md section 4 (impulse values at 1 Hz, z = 0.1 and insensitivities at z = 0),
 closed-form insensitivities of the undamped ZV / ZVD / ZVDD (|cos(pi r / 2)|^k <= vtol), and a
@@ -23,7 +24,8 @@ EI_FAMILY = (('ei', ei, 1), ('2hump_ei', two_hump_ei, 2), ('3hump_ei', three_hum
 
 
 def brute_force_residual(shaper, frequency_hz, damping, samples=4000):
-    """Residual by superposing A_i e^{-s (t - t_i)} sin(wd (t - t_i)) after the last impulse.
+    """
+    Compute the residual by superposing A_i e^{-s (t - t_i)} sin(wd (t - t_i)) after t_n.
 
     Returns (peak of the decay-compensated response over one period, envelope at t_n), both
     relative to a unit impulse's envelope at its own end (1).

@@ -3,7 +3,10 @@
 
 Subcommands: `plan` (sampled trajectory and summary), `compare` (settle time and residual
 vibration of several methods on one move, against a plant that may differ from the model),
-`bench` (timings of the core and, with --ros, of the installed trajectory_generator node).
+`bench` (timings of the core and, with --ros, of the installed trajectory_generator node),
+`benchmark` (settle time of every method on a fixed set of cases), `figures` (the paper's
+figures as PNG files). `--method auto` picks the motion with the smallest worst-case settle time
+for --tolerance and --uncertainty.
 Bad arguments print one line on standard error and exit with status 2.
 """
 from __future__ import annotations
@@ -18,12 +21,13 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+from .core.auto import AutoPlanner
 from .core.flexible_axis import FlexibleAxis
 from .core.limits import JointLimits, Mode
-from .core.methods import MotionPlanner, PROFILES
+from .core.methods import MotionPlanner, parse_method, PROFILES
 from .core.metrics import evaluate_motion
 
-DEFAULT_METHODS = PROFILES + ('ruckig+zv', 'ruckig+zvd', 'ruckig+ei', 'trapezoid+zv')
+DEFAULT_METHODS = PROFILES + ('ruckig+zv', 'ruckig+zvd', 'ruckig+ei', 'trapezoid+zv', 'auto')
 """Methods `compare` runs when --methods is not given."""
 
 
@@ -62,6 +66,29 @@ def _limits(args: argparse.Namespace) -> JointLimits:
     return JointLimits(args.vmax, args.amax, args.jmax, args.min_position, args.max_position)
 
 
+def _add_auto_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--tolerance', type=float, default=1e-4,
+                        help='settle tolerance on the deflection (m, default 1e-4)')
+    parser.add_argument('--uncertainty', type=float, default=0.0,
+                        help='relative error of the mode frequencies auto must withstand '
+                             '(0.1 = +-10 %%, default 0)')
+
+
+def make_planner(method: str, limits: JointLimits, modes: Sequence[Mode],
+                 tolerance: float = 1e-4, uncertainty: float = 0.0):
+    """Return a MotionPlanner for 'profile[+shaper]', or an AutoPlanner for 'auto'."""
+    if method == 'auto':
+        return AutoPlanner(limits, modes, tolerance, uncertainty)
+    return MotionPlanner.from_method(method, limits, modes)
+
+
+def _check_tolerance(args: argparse.Namespace) -> None:
+    if not (math.isfinite(args.tolerance) and args.tolerance > 0):
+        raise UsageError(f'--tolerance must be finite and > 0, got {args.tolerance}')
+    if not (math.isfinite(args.uncertainty) and 0.0 <= args.uncertainty < 0.5):
+        raise UsageError(f'--uncertainty must satisfy 0 <= u < 0.5, got {args.uncertainty}')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the command-line parser of `vibration-shaping`."""
     parser = _Parser(prog='vibration-shaping', description=__doc__.strip().splitlines()[0])
@@ -72,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument('--method', default='damped_jerk',
                       help="profile or 'profile+shaper' (default damped_jerk)")
     plan.add_argument('--rate', type=float, default=1000.0, help='sample rate (Hz)')
+    _add_auto_options(plan)
     output = plan.add_mutually_exclusive_group()
     output.add_argument('--csv', metavar='FILE', help="write samples as CSV ('-' = stdout)")
     output.add_argument('--json', action='store_true', help='summary and samples as JSON')
@@ -80,8 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_move_options(compare)
     compare.add_argument('--plant-mode', type=_mode, action='append', default=[],
                          metavar='F:Z', help='true plant mode (default: the design modes)')
-    compare.add_argument('--tolerance', type=float, default=1e-4,
-                         help='settle tolerance on the deflection (m, default 1e-4)')
+    _add_auto_options(compare)
     compare.add_argument('--methods', default=','.join(DEFAULT_METHODS),
                          help='comma-separated methods (default: all)')
     compare.add_argument('--json', action='store_true', help='JSON list instead of a table')
@@ -98,6 +125,20 @@ def build_parser() -> argparse.ArgumentParser:
                        help='goals of the --ros latency benchmark (default 50, --quick 10)')
     bench.add_argument('--method', default=None,
                        help='--ros node profile+shaper (default damped_jerk+zv)')
+
+    benchmark = commands.add_parser('benchmark', help='settle time of every method on the '
+                                                      'benchmark cases')
+    benchmark.add_argument('--json', action='store_true', help='the full report as JSON')
+    benchmark.add_argument('--cases', metavar='FILE',
+                           help='case list (YAML, or .json; default config/benchmark_cases.yaml)')
+    benchmark.add_argument('--methods', help='comma-separated methods (default: the usual set '
+                                             'and auto)')
+    benchmark.add_argument('--limit', type=int, metavar='N', help='run the first N cases only')
+
+    figures = commands.add_parser('figures', help="draw the paper's figures as PNG files")
+    figures.add_argument('--out', required=True, metavar='DIR', help='output directory')
+    figures.add_argument('--only', metavar='NAMES',
+                         help='comma-separated figure names (default: all)')
     return parser
 
 
@@ -119,7 +160,9 @@ def run_plan(args: argparse.Namespace, out) -> None:
     """`plan`: sample the motion at --rate from its start to its end (inclusive)."""
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise UsageError(f'--rate must be finite and > 0, got {args.rate}')
-    planner = MotionPlanner.from_method(args.method, _limits(args), args.mode)
+    _check_tolerance(args)
+    planner = make_planner(args.method, _limits(args), args.mode, args.tolerance,
+                           args.uncertainty)
     motion = planner.plan(args.start, args.goal, 0.0)
     count = int(math.floor(motion.duration * args.rate + 1e-9)) + 1
     times = np.append(np.arange(count) / args.rate, [motion.end_time])
@@ -150,13 +193,13 @@ def run_plan(args: argparse.Namespace, out) -> None:
 
 def compare_methods(methods: Sequence[str], start: float, goal: float, limits: JointLimits,
                     modes: Sequence[Mode], plant_modes: Sequence[Mode],
-                    tolerance: float) -> List[Dict[str, object]]:
+                    tolerance: float, uncertainty: float = 0.0) -> List[Dict[str, object]]:
     """One row per method: the figures of `evaluate_motion` on the plant `plant_modes`."""
     axis = FlexibleAxis.from_modes(plant_modes or modes)
     reference = MotionPlanner('trapezoid', limits, tuple(modes)).plan(start, goal, 0.0)
     rows = []
     for method in methods:
-        planner = MotionPlanner.from_method(method, limits, modes)
+        planner = make_planner(method, limits, modes, tolerance, uncertainty)
         motion = planner.plan(start, goal, 0.0)
         report = evaluate_motion(axis, motion, tolerance, reference, limits)
         rows.append({'method': method, 'description': planner.describe(motion),
@@ -182,13 +225,12 @@ def _format_table(rows: Sequence[Dict[str, object]]) -> str:
 
 def run_compare(args: argparse.Namespace, out) -> None:
     """`compare`: table or JSON of every method's figures."""
-    if not (math.isfinite(args.tolerance) and args.tolerance > 0):
-        raise UsageError(f'--tolerance must be finite and > 0, got {args.tolerance}')
+    _check_tolerance(args)
     if not args.mode:
         raise UsageError('compare needs at least one --mode F:Z')
     methods = [name.strip() for name in args.methods.split(',') if name.strip()]
     rows = compare_methods(methods, args.start, args.goal, _limits(args), args.mode,
-                           args.plant_mode, args.tolerance)
+                           args.plant_mode, args.tolerance, args.uncertainty)
     if args.json:
         json.dump(rows, out, indent=1)
         out.write('\n')
@@ -211,7 +253,40 @@ def run_bench(args: argparse.Namespace, out) -> None:
     bench.write_report(report, out, args.json)
 
 
-COMMANDS = {'plan': run_plan, 'compare': run_compare, 'bench': run_bench}
+def _names(text: Optional[str]) -> List[str]:
+    return [name.strip() for name in (text or '').split(',') if name.strip()]
+
+
+def run_benchmark(args: argparse.Namespace, out) -> None:
+    """`benchmark`: settle ratios of every method on the case list, as tables or JSON."""
+    from . import benchmark
+
+    methods = _names(args.methods) or list(benchmark.DEFAULT_METHODS)
+    for method in methods:
+        if method not in ('auto', 'auto_shaped'):
+            parse_method(method)
+    if args.limit is not None and args.limit < 1:
+        raise UsageError(f'--limit must be >= 1, got {args.limit}')
+    cases = benchmark.load_cases(args.cases)
+    report = benchmark.run(cases, methods, args.limit,
+                           log=lambda text: sys.stderr.write(f'benchmark: {text}\n'))
+    if args.json:
+        json.dump(report, out, indent=1)
+        out.write('\n')
+    else:
+        out.write(benchmark.format_report(report))
+
+
+def run_figures(args: argparse.Namespace, out) -> None:
+    """`figures`: write the PNG files and print their paths."""
+    from . import figures
+
+    for path in figures.write_figures(args.out, _names(args.only)):
+        out.write(f'{path}\n')
+
+
+COMMANDS = {'plan': run_plan, 'compare': run_compare, 'bench': run_bench,
+            'benchmark': run_benchmark, 'figures': run_figures}
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

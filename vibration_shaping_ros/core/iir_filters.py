@@ -1,6 +1,7 @@
 """
-IIR trajectory filters of section 4.1 of the paper: the notch (eq. 19) and the inverse model
-(eq. 18), both tuned to one mode.
+IIR trajectory filters of the paper's section 4.1, tuned to one mode.
+
+The notch (eq. 19) and the inverse model (eq. 18):
 
     notch          F(s) = (s^2 + w^2) / (s^2 + (w / Q) s + w^2)
     inverse model  F(s) = (s^2 + 2 z w s + w^2) / (w^2 (1 + ta s) (1 + tb s))
@@ -51,7 +52,7 @@ class LinearFilter:
         self._c, self._d = c.reshape(-1), float(d.reshape(-1)[0])
 
     def state_space(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-        """(A, B, C, D) of x' = A x + B q, y = C x + D q."""
+        """Return (A, B, C, D) of x' = A x + B q, y = C x + D q."""
         return self._a.copy(), self._b.copy(), self._c.copy(), self._d
 
     def transfer(self, frequency_hz: ArrayLike) -> np.ndarray:
