@@ -50,6 +50,8 @@ SHAPER_NAMES = ('none', 'zv', 'mzv', 'zvd', 'zvdd', 'ei', '2hump_ei', '3hump_ei'
 DEFAULT_RATE_HZ = 500.0
 DEFAULT_PROFILE = 'damped_jerk'
 DEFAULT_SHAPER = 'none'
+DEFAULT_AUTO_TOLERANCE = 1e-4
+DEFAULT_AUTO_UNCERTAINTY = 0.0
 
 _TYPE_NAMES = {
     Parameter.Type.DOUBLE: 'a double (write 1.0, not 1)',
@@ -198,6 +200,13 @@ def declare_generator_parameters(node: Node) -> List[str]:
     _declare(node, 'shaper', Parameter.Type.STRING, _descriptor(
         Parameter.Type.STRING, 'Input shaper applied to the reference (over all the modes of '
         'each joint)', 'one of ' + ', '.join(SHAPER_NAMES)), default=DEFAULT_SHAPER)
+    _declare(node, 'auto_tolerance', Parameter.Type.DOUBLE, _descriptor(
+        Parameter.Type.DOUBLE, 'Settle tolerance on the deflection (joint unit) that profile '
+        'auto minimises the settle time for', '> 0'), default=DEFAULT_AUTO_TOLERANCE)
+    _declare(node, 'auto_uncertainty', Parameter.Type.DOUBLE, _descriptor(
+        Parameter.Type.DOUBLE, 'Relative frequency uncertainty of the modes that profile auto '
+        'is robust to (0.1: the plant is anywhere within +-10 % of the model)', '[0, 0.5)'),
+        default=DEFAULT_AUTO_UNCERTAINTY)
     _declare(node, 'initial_positions', Parameter.Type.DOUBLE_ARRAY, _descriptor(
         Parameter.Type.DOUBLE_ARRAY, 'Positions held at start-up, parallel to joint_names '
         '(default: zeros)', 'one per joint, inside the position bounds; read-only',
@@ -238,7 +247,8 @@ def joint_parameter_names(names: Sequence[str], with_limits: bool = True) -> Lis
 def generator_parameter_names(names: Sequence[str]) -> List[str]:
     """Return every parameter name of the trajectory generator."""
     return (['joint_names'] + joint_parameter_names(names)
-            + ['rate_hz', 'profile', 'shaper', 'initial_positions'])
+            + ['rate_hz', 'profile', 'shaper', 'initial_positions', 'auto_tolerance',
+               'auto_uncertainty'])
 
 
 def _check_joint_names(names: Sequence[str]) -> None:
@@ -333,6 +343,7 @@ def _planner_names() -> Tuple[Optional[Sequence[str]], Optional[Sequence[str]]]:
 
 def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
     """Build (and so validate) the generator's whole configuration; raises ParameterError."""
+    from vibration_shaping_ros.core.auto import AutoPlanner
     from vibration_shaping_ros.core.methods import MotionPlanner
 
     joints = joints_from_values(values, with_limits=True)
@@ -361,8 +372,22 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
         except ValueError as error:
             raise ParameterError('initial_positions', f'joint {joint.name!r}: {error}') from None
 
+    tolerance = values.get('auto_tolerance')
+    tolerance = DEFAULT_AUTO_TOLERANCE if tolerance is None else tolerance
+    uncertainty = values.get('auto_uncertainty')
+    uncertainty = DEFAULT_AUTO_UNCERTAINTY if uncertainty is None else uncertainty
     planners = {}
     for joint in joints:
+        if profile == 'auto':
+            # The filter-based candidates only: a goal replaced mid-motion keeps its filter
+            # chain, so the cancellation survives replanning.
+            try:
+                planners[joint.name] = AutoPlanner(joint.limits, joint.modes, tolerance,
+                                                   uncertainty, optimal=False)
+            except ValueError as error:
+                name = 'auto_uncertainty' if 'uncertainty' in str(error) else 'auto_tolerance'
+                raise ParameterError(name, str(error)) from None
+            continue
         try:
             planners[joint.name] = MotionPlanner(profile=profile, shaper=shaper,
                                                  limits=joint.limits, modes=joint.modes)
