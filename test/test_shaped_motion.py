@@ -27,3 +27,17 @@ def test_shaped_output_is_the_weighted_sum_of_shifted_unshaped_outputs():
     expected = sum(a * plain.evaluate(times - t)
                    for a, t in zip(shaped.shaper.amplitudes, shaped.shaper.times))
     np.testing.assert_allclose(shaped.evaluate(times), expected, rtol=0, atol=1e-12)
+
+
+def test_gamma_ratio_matches_its_exact_series():
+    """P(n, x) / x^n = sum_m (-x)^m / (m! (m + n)) / (n-1)!, summed in exact rationals."""
+    from fractions import Fraction
+    import math
+
+    from vibration_shaping_ros.core.smoothing import _gamma_ratio
+
+    for n in range(1, 7):
+        for x in (0.0, 1e-10, 2e-8, 1e-3, 0.5, 3.0, 30.0):
+            exact = sum(Fraction(-1) ** m * Fraction(x) ** m / (math.factorial(m) * (m + n))
+                        for m in range(400)) / math.factorial(n - 1)
+            assert float(_gamma_ratio(n, x)) == pytest.approx(float(exact), rel=1e-13)

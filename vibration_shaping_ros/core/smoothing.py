@@ -10,36 +10,42 @@ s' = -s +- j 2 pi k / T, so with s = z w and T = m Td they sit on the damped pol
 
 The filtered motion y = h * q is evaluated in closed form (FilteredReference): the state of the
 exponential filter is kept exactly at every break of the reference, and inside a piece it is a
-sum of polynomial terms weighted by phi_n(-x) = P(n, x) / x^n (P: regularised lower incomplete
+sum of polynomial terms weighted by P(n, x) / x^n (P: regularised lower incomplete
 gamma), stable for every s >= 0. Velocity, acceleration and jerk follow from the same state.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 import math
 from typing import Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.special import gammainc
+from scipy.special import gamma, gammainc
 
 from .limits import Mode
 from .reference import DEGREE, derivatives_at, PiecewiseReference
 
-_FACTORIALS = np.array([math.factorial(n) for n in range(DEGREE + 3)], dtype=float)
 
+def _gamma_ratio(order: ArrayLike, x: ArrayLike) -> np.ndarray:
+    """
+    Return P(n, x) / x^n = int_0^1 e^{-x u} u^(n-1) du / (n-1)! for x >= 0 (n = `order`).
 
-def _phi(order: ArrayLike, x: ArrayLike) -> np.ndarray:
-    """phi_order(-x) = sum_m (-x)^m / (m + order)! for x >= 0 (exponential-integrator phi)."""
-    order, x = np.asarray(order), np.asarray(x, dtype=float)
+    P is the regularised lower incomplete gamma function; below x = 1e-8 the first two terms
+    of the series, (1 - n x / (n + 1)) / n!, are exact to double precision.
+    """
+    order, x = np.asarray(order, dtype=float), np.asarray(x, dtype=float)
     small = x < 1e-8
+    if not small.any():
+        return gammainc(order, x) / x ** order
     safe = np.where(small, 1.0, x)
     value = gammainc(order, safe) / safe ** order
-    series = 1.0 / _FACTORIALS[order] - x / _FACTORIALS[order + 1]
+    series = (1.0 - order * x / (order + 1.0)) / gamma(order + 1.0)
     return np.where(small, series, value)
 
 
-_ORDERS = np.arange(1, DEGREE + 2)
+_ORDERS = np.arange(1.0, DEGREE + 2.0)
 _SIGNS = (-1.0) ** np.arange(DEGREE + 1)
 
 
@@ -61,10 +67,10 @@ class SmoothingFilter:
         """Tuned to `mode`: length `periods` x the damped period; decay z w if `damped`."""
         return cls(periods * mode.damped_period, mode.decay_rate if damped else 0.0)
 
-    @property
+    @cached_property
     def height(self) -> float:
         """Kernel value at t = 0: c = s / (1 - e^{-s T}) (1/s)."""
-        return 1.0 / (self.length * float(_phi(1, np.array(self.decay * self.length))))
+        return 1.0 / (self.length * float(_gamma_ratio(1, np.array(self.decay * self.length))))
 
     @property
     def jerk_factor(self) -> float:
@@ -96,11 +102,11 @@ def _integral_terms(coefficients: np.ndarray, local: np.ndarray,
     """
     Return G(sigma) = int_0^sigma e^{-s (sigma - u)} p(u) du and p, p', p'' at sigma.
 
-    G = sum_k (-1)^k p^(k)(sigma) sigma^{k+1} phi_{k+1}(-s sigma), exact for polynomials p of
+    G = sum_k (-1)^k p^(k)(sigma) sigma^{k+1} P(k+1, s sigma) / (s sigma)^{k+1}, exact for p of
     degree <= DEGREE with ascending `coefficients` (n, DEGREE + 1) at `local` (n,).
     """
     derivative = derivatives_at(coefficients, local, DEGREE + 1)
-    weights = _SIGNS * local[:, None] ** _ORDERS * _phi(_ORDERS, decay * local[:, None])
+    weights = _SIGNS * local[:, None] ** _ORDERS * _gamma_ratio(_ORDERS, decay * local[:, None])
     return np.einsum('kn,nk->n', derivative, weights), derivative[:3]
 
 
@@ -131,6 +137,7 @@ class FilteredReference:
         for j in range(len(widths)):
             states[j + 1] = fades[j] * states[j] + ends[j]
         self._states = states
+        self._fade = math.exp(-decay * smoothing.length)
 
     def _state(self, times: np.ndarray) -> np.ndarray:
         """Return E and its first three derivatives at `times` (s): (4, n); 0 before start."""
@@ -152,6 +159,6 @@ class FilteredReference:
         length = self.smoothing.length
         both = self._state(np.concatenate([times, times - length]))
         now, then = both[:, :len(times)], both[:, len(times):]
-        result = self.smoothing.height * (now - math.exp(-self.smoothing.decay * length) * then)
+        result = self.smoothing.height * (now - self._fade * then)
         result[0] += self.offset
         return result
