@@ -54,6 +54,10 @@
     profile: damped_jerk
     shaper: zv
     initial_positions: [0.0, 0.0, 0.0, 0.0]
+    # used by profile auto: settle tolerance (rad) and the frequency error it must tolerate
+    # (the simulated plant below is 2 to 4 % off this model)
+    auto_tolerance: 0.0001
+    auto_uncertainty: 0.05
 
 /**/flexible_axis_sim:
   ros__parameters:
