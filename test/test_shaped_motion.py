@@ -41,3 +41,11 @@ def test_gamma_ratio_matches_its_exact_series():
             exact = sum(Fraction(-1) ** m * Fraction(x) ** m / (math.factorial(m) * (m + n))
                         for m in range(400)) / math.factorial(n - 1)
             assert float(_gamma_ratio(n, x)) == pytest.approx(float(exact), rel=1e-13)
+
+
+def test_replanning_a_motion_at_rest_to_its_own_goal():
+    """At rest nothing scales the jump detector: rounding must not read as an infinite jerk."""
+    motion = MotionPlanner('damped_jerk', LIMITS, MODES[:1]).plan(0.0, 2.5, 0.0)
+    again = motion.replanned(motion.end_time + 0.05, motion.goal)
+    assert not again.limit_violations(motion.end_time + 0.05)
+    assert again.evaluate([again.end_time + 1.0])[0, 0] == motion.goal

@@ -154,7 +154,10 @@ class ShapedMotion:
         jumps = self.evaluate(right[inner])[2] - self.evaluate(left[inner])[2]
         # A finite jerk moves the acceleration by at most 2 _ONE_SIDED jerk across an event;
         # anything beyond that (and rounding) is a jump, however small the motion.
-        allowed = 1e-6 * float(np.max(np.abs(states[2]))) + 4 * _ONE_SIDED * jerk
+        # (A motion at rest has no acceleration to scale by: rounding is measured against the
+        # acceleration limit there.)
+        allowed = (1e-6 * float(np.max(np.abs(states[2]))) + 4 * _ONE_SIDED * jerk
+                   + 1e-12 * self.limits.max_acceleration)
         if jumps.size and np.max(np.abs(jumps)) > allowed:
             jerk = math.inf
         return (float(np.max(np.abs(states[1]))), float(np.max(np.abs(states[2]))), jerk,
