@@ -429,7 +429,9 @@ def test_goal_replaced_mid_motion_is_continuous_and_within_limits(harness):
         expected = motion.evaluate(np.array([t1]))[:3, 0]
         where = f'at t = start + {t1 - start:.4f} s (replan at {replan_time - start:.4f} s)'
         assert np.allclose((p1[j], v1[j], a1[j]), expected, rtol=0.0, atol=TIGHT), where
-        dt = t1 - t0
+        # The node evaluates at float seconds (ns * 1e-9), exact only to the spacing of
+        # doubles at today's epoch (~0.24 us): at a limit, |dv| / dt can exceed it by ~1e-5.
+        dt = t1 - t0 + 2.0 * np.spacing(t1)
         assert abs(v1[j]) <= limits.max_velocity * scale, where
         assert abs(a1[j]) <= limits.max_acceleration * scale, where
         assert abs(p1[j] - p0[j]) <= limits.max_velocity * dt * scale + TIGHT, where

@@ -194,7 +194,9 @@ def _pieces_from_phases(start: float, durations: ArrayLike, positions: ArrayLike
     breaks, rows = [], []
     time = start
     for duration, p, v, a, j in zip(durations, positions, velocities, accelerations, jerks):
-        if duration <= 1e-12:
+        # Far from t = 0 (ROS times, ~1.8e9 s: 0.24 us apart) a phase shorter than the
+        # spacing of the times would end where it starts: skip it as a negligible one.
+        if duration <= 1e-12 or time + duration <= time:
             continue
         breaks.append(time)
         rows.append([p, v, a / 2.0, j / 6.0, 0.0, 0.0])

@@ -6,22 +6,37 @@ Topics (names relative to the node's namespace):
   joint_trajectory     trajectory_msgs/JointTrajectory out: one point per tick at rate_hz,
                        the planned motion sampled at header.stamp (time_from_start 0)
   ~/planned_trajectory trajectory_msgs/JointTrajectory out (transient local, depth 1): the
-                       whole motion of each accepted goal, sampled at rate_hz, for a
-                       joint_trajectory_controller
-  /diagnostics         diagnostic_msgs/DiagnosticArray out: ~1 Hz and on every goal
+                       whole motion after each plan, sampled at rate_hz, for a
+                       joint_trajectory_controller (plans that follow each other closely
+                       are spaced out: see PLANNED_SPACING)
+  /diagnostics         diagnostic_msgs/DiagnosticArray out: ~1 Hz, and within
+                       DIAGNOSTICS_MIN_INTERVAL after goals
 
 Each joint has its own core ShapedMotion. A goal for a joint at rest is planned with the
-current parameters; a goal for a moving joint replans that motion from the current instant
-(same filter chain, so the stream stays continuous and the cancelled modes stay cancelled);
-new parameters therefore apply to a joint's next goal from rest.
+current parameters and starts when its plan is ready; a goal for a moving joint replans that
+motion (same filter chain, so the stream stays continuous and the cancelled modes stay
+cancelled) from the instant the new plan takes over; new parameters therefore apply to a
+joint's next goal from rest.
+
+Goals are coalesced: the goal callback only validates a goal (cheap) and stores it as the
+pending goal of its joints (the latest goal of a joint wins). A planner thread plans whatever
+is pending, one batch at a time, while the executor goes on streaming. A replan takes over at
+an instant a little ahead (`lookahead`, about twice the recent planning time): until then the
+stream samples the previous motion, which the replanned one continues exactly. A plan that is
+ready too late (the stream already sampled its instant) is dropped and its goals are planned
+again with a longer look-ahead. The planner rests between batches (PLANNING_REST) so that a
+storm of goals cannot starve the stream of the interpreter.
 """
 from __future__ import annotations
 
+import gc
 import math
 import signal
 import sys
 import threading
-from typing import Dict, List, Optional, Sequence, Tuple
+from time import monotonic
+import traceback
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -48,7 +63,21 @@ from vibration_shaping_ros.nodes.parameters import (
 
 NODE_NAME = 'trajectory_generator'
 DIAGNOSTICS_PERIOD = 1.0  # s
+DIAGNOSTICS_MIN_INTERVAL = 0.05  # s: diagnostics after goals, at most this often
 REJECTION_LOG_THROTTLE = 1.0  # s
+GOAL_LOG_THROTTLE = 1.0  # s
+LOOKAHEAD_INITIAL = 0.02  # s
+LOOKAHEAD_MAX = 0.5  # s
+LOOKAHEAD_FACTOR = 2.0  # look-ahead / the last planning time
+LOOKAHEAD_DECAY = 0.9  # per plan, down to LOOKAHEAD_FACTOR x the planning time
+PLANNER_JOIN_TIMEOUT = 5.0  # s
+#: After planning for t seconds the planner thread rests PLANNING_REST * t (at most
+#: PLANNING_REST_MAX): both threads share one interpreter, the stream must keep its share.
+PLANNING_REST = 0.5
+PLANNING_REST_MAX = 0.1  # s
+#: A ~/planned_trajectory that took t seconds to build is followed by the next one no sooner
+#: than PLANNED_SPACING * t later (plans in between are published together, as one).
+PLANNED_SPACING = 3.0
 _ZERO = 1e-12  # |velocity| below which the final planned point is exactly at rest
 
 PLANNED_TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -98,6 +127,28 @@ def parse_goal(message: JointState, config: GeneratorConfig) -> Dict[str, float]
     return goal
 
 
+def motion_at(schedule: Sequence[object], time: float) -> object:
+    """Return the motion of `schedule` (sorted by valid_from) in effect at `time`."""
+    for motion in reversed(schedule):
+        if motion.valid_from <= time:
+            return motion
+    return schedule[0]
+
+
+def evaluate_schedule(schedule: Sequence[object], times: np.ndarray) -> np.ndarray:
+    """Evaluate a joint's schedule at `times`, each motion from its valid_from on: (4, n)."""
+    times = np.asarray(times, dtype=float)
+    if len(schedule) == 1:
+        return schedule[0].evaluate(times)
+    which = np.searchsorted([motion.valid_from for motion in schedule[1:]], times,
+                            side='right')
+    values = np.empty((4, len(times)))
+    for index in np.unique(which):
+        chosen = which == index
+        values[:, chosen] = schedule[index].evaluate(times[chosen])
+    return values
+
+
 class TrajectoryGenerator(Node):
     """Plans shaped motions to the goals it receives and streams their setpoints."""
 
@@ -114,21 +165,39 @@ class TrajectoryGenerator(Node):
         ParameterGuard(self, generator_parameter_names(names), generator_config_from_values,
                        self._apply_config)
 
+        # Shared by the executor (goals, ticks, diagnostics) and the planner thread.
+        self._lock = threading.Lock()
+        self._goal_ready = threading.Condition(self._lock)
         now = self._now()
-        self._motions = {name: self._config.planners[name].hold(position, now)
-                         for name, position in zip(self._names,
-                                                   self._config.initial_positions)}
+        # Per joint, the motions by valid_from: the first is in effect, each later one takes
+        # over at its valid_from (a replan waiting for its instant). The tick drops the past.
+        self._schedules: Dict[str, List[object]] = {
+            name: [self._config.planners[name].hold(position, now)]
+            for name, position in zip(self._names, self._config.initial_positions)}
         self._motion_generation = {name: self._generation for name in self._names}
         self._reported_stale = -1
+        self._pending: Dict[str, Tuple[float, int]] = {}  # joint -> (position, goal serial)
+        self._pending_goals = 0  # valid goals received since the planner last took them
+        self._goal_serial = 0
+        self._last_sample = -math.inf  # the latest instant the stream sampled
+        self._lookahead = LOOKAHEAD_INITIAL
+        self._stopping = False
+        self._stopped = threading.Event()  # set with _stopping: ends the planner's rests
 
-        self._goals_accepted = 0
+        self._goals_accepted = 0  # planned (wholly or for the joints no later goal took)
+        self._goals_superseded = 0  # valid, but every joint taken by a later goal first
         self._goals_rejected = 0
+        self._plans_late = 0
+        self._replans_failed = 0  # replans the core refused (their goals were tried again)
         self._last_rejection: Optional[str] = None
         self._last_goal_time: Optional[float] = None
         self._planned_duration = 0.0
         self._planned_end = now
-        self._planned_generation = 0
-        self._planned_lock = threading.Lock()
+        self._diagnostics_due = False
+        self._rejection_log_next = -math.inf  # monotonic instant of the next rejection log
+        self._rejections_unlogged = 0
+        self._planned_due = False  # a plan is not yet in ~/planned_trajectory
+        self._planned_next = -math.inf  # monotonic instant of the next ~/planned_trajectory
 
         self._setpoint_pub = self.create_publisher(JointTrajectory, 'joint_trajectory', 10)
         self._planned_pub = self.create_publisher(JointTrajectory, '~/planned_trajectory',
@@ -137,8 +206,25 @@ class TrajectoryGenerator(Node):
         self._goal_sub = self.create_subscription(JointState, '~/goal', self._on_goal, 10)
         self._timer = self.create_timer(1.0 / self._config.rate_hz, self._on_tick)
         self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
+        self._diagnostics_due_timer = self.create_timer(DIAGNOSTICS_MIN_INTERVAL,
+                                                        self._publish_due_diagnostics)
+        self._planner = threading.Thread(target=self._planner_loop, daemon=True,
+                                         name=f'{NODE_NAME}_planner')
+        self._planner.start()
         self.get_logger().info(f'{len(self._names)} joint(s) {", ".join(self._names)}: '
                                f'{self._config.describe()}')
+
+    def destroy_node(self) -> None:
+        """Stop the planner thread (after the plan in progress), then destroy the node."""
+        planner = getattr(self, '_planner', None)
+        if planner is not None:
+            with self._goal_ready:
+                self._stopping = True
+                self._goal_ready.notify_all()
+            self._stopped.set()
+            if planner is not threading.current_thread():
+                planner.join(timeout=PLANNER_JOIN_TIMEOUT)
+        super().destroy_node()
 
     # ---- time and state ---------------------------------------------------------------------
 
@@ -152,17 +238,28 @@ class TrajectoryGenerator(Node):
 
     @property
     def motions(self) -> Dict[str, object]:
-        """Return the current core motion of each joint (a copy of the mapping)."""
-        return dict(self._motions)
+        """
+        Return the latest core motion of each joint (a new mapping).
+
+        A replanned motion takes over from the previous one at its valid_from, which may
+        still be a few milliseconds ahead.
+        """
+        with self._lock:
+            return {name: schedule[-1] for name, schedule in self._schedules.items()}
 
     def _moving(self, now: float) -> List[str]:
-        return [name for name in self._names if now < self._motions[name].end_time]
+        motions = self.motions
+        return [name for name in self._names if now < motions[name].end_time]
 
     def sample(self, time: float) -> np.ndarray:
         """Sample every joint at `time`: position, velocity, acceleration, jerk (4, joints)."""
+        with self._lock:
+            return self._sample(time)
+
+    def _sample(self, time: float) -> np.ndarray:
         states = np.zeros((4, len(self._names)))
         for column, name in enumerate(self._names):
-            motion = self._motions[name]
+            motion = motion_at(self._schedules[name], time)
             if time > motion.end_time:
                 states[0, column] = motion.goal  # at rest (the core's contract); cheap
             else:
@@ -185,83 +282,207 @@ class TrajectoryGenerator(Node):
     # ---- goals ------------------------------------------------------------------------------
 
     def _on_goal(self, message: JointState) -> None:
-        stamp = self.get_clock().now()
-        now = stamp.nanoseconds * 1e-9
+        """Validate a goal and make it the pending goal of its joints (the planner plans)."""
         try:
             goal = parse_goal(message, self._config)
-            motions, fresh = self._plan(goal, now)
         except GoalRejected as error:
             self._reject(str(error))
             return
-        # A joint at rest can start when its plan is ready: no part of it is skipped by the
-        # stream while the callback plans (a moving joint is replanned from `now` on).
-        stamp = self.get_clock().now()
-        delay = stamp.nanoseconds * 1e-9 - now
-        motions.update({name: motions[name].delayed(delay) for name in fresh})
-        self._motions.update(motions)
-        now += delay  # from here on: the instant the new motions take effect
-        self._goals_accepted += 1
-        self._last_rejection = None
-        self._last_goal_time = now
-        self._planned_end = max(motion.end_time for motion in self._motions.values())
-        self._planned_duration = max(0.0, self._planned_end - now)
+        with self._goal_ready:
+            self._goal_serial += 1
+            self._pending.update((name, (position, self._goal_serial))
+                                 for name, position in goal.items())
+            self._pending_goals += 1
+            self._goal_ready.notify()
+
+    def _planner_loop(self) -> None:
+        """Plan the pending goals, one batch at a time, until the node is destroyed."""
+        while True:
+            with self._goal_ready:
+                while True:
+                    if self._stopping:
+                        return
+                    wait = self._planned_next - monotonic() if self._planned_due else None
+                    if (wait is not None and wait <= 0.0) or self._pending:
+                        break
+                    self._goal_ready.wait(wait)
+                if wait is not None and wait <= 0.0:
+                    pending, count = None, 0  # the planned trajectory first
+                else:
+                    pending, self._pending = self._pending, {}
+                    count, self._pending_goals = self._pending_goals, 0
+            if pending is None:
+                self._publish_planned(self.get_clock().now())
+                continue
+            began = monotonic()
+            try:
+                self._plan_pending(pending, count)
+            except Exception:  # a bug must not end the planning of later goals
+                self._reject('internal error while planning', count)
+                self.get_logger().error(f'planning failed:\n{traceback.format_exc()}')
+            self._stopped.wait(min(PLANNING_REST_MAX, PLANNING_REST * (monotonic() - began)))
+
+    def _publish_planned(self, stamp: RosTime,
+                         schedules: Optional[Mapping[str, List[object]]] = None) -> None:
+        """Build ~/planned_trajectory from `stamp` on and publish it (planner thread)."""
+        began = monotonic()
+        with self._lock:
+            self._planned_due = False
+        message = self.planned_trajectory(stamp, schedules)
+        with self._lock:
+            publish = not self._stopping and self.context.ok()
+        if publish:
+            self._planned_pub.publish(message)
+        ended = monotonic()
+        with self._lock:
+            self._planned_next = ended + PLANNED_SPACING * (ended - began)
+
+    def _plan_pending(self, pending: Mapping[str, Tuple[float, int]], count: int) -> None:
+        """Plan the pending goal of each joint in `pending`; commit the motions if in time."""
+        goal = {name: position for name, (position, _) in pending.items()}
+        config = self._config
+        start = self._now()
+        with self._lock:
+            bases = {name: self._schedules[name][-1] for name in goal}
+            lookahead = self._lookahead
+        try:
+            motions, fresh, failed = self._plan(goal, bases, start, start + lookahead, config)
+        except GoalRejected as error:
+            goals = len({serial for _, serial in pending.values()})
+            self._reject(str(error), goals, superseded=count - goals)
+            return
+        for name, reason in failed.items():
+            self.get_logger().warning(f'{name}: replan to {goal[name]:.6g} failed ({reason}); '
+                                      'trying again', throttle_duration_sec=GOAL_LOG_THROTTLE)
+        # The `count` goals taken: those of which a joint is planned now are accepted; those
+        # all of whose joints failed to replan stay pending; the others were superseded.
+        serials = {serial for _, serial in pending.values()}
+        planned = {serial for name, (_, serial) in pending.items() if name in motions}
+        with self._lock:
+            stamp = self.get_clock().now()
+            ready = stamp.nanoseconds * 1e-9
+            elapsed = max(0.0, ready - start)
+            late = any(name not in fresh and motion.valid_from <= self._last_sample
+                       for name, motion in motions.items())
+            retry = pending if late else {name: pending[name] for name in failed}
+            for name, item in retry.items():
+                self._pending.setdefault(name, item)  # a newer goal for the joint wins
+            if late:
+                # Too late: the stream has sampled the previous motion past the instant a
+                # replan takes over. Plan again (unless newer goals came) with more margin.
+                self._plans_late += 1
+                self._lookahead = min(LOOKAHEAD_MAX, max(2.0 * lookahead,
+                                                         LOOKAHEAD_FACTOR * elapsed))
+                self._pending_goals += count
+                return
+            self._replans_failed += len(failed)
+            self._pending_goals += len(serials - planned)
+            self._goals_superseded += count - len(serials)
+            if not motions:
+                return
+            self._lookahead = min(LOOKAHEAD_MAX, max(2.0 / config.rate_hz,
+                                                     LOOKAHEAD_DECAY * lookahead,
+                                                     LOOKAHEAD_FACTOR * elapsed))
+            for name, motion in motions.items():
+                schedule = self._schedules[name]
+                if name in fresh:
+                    # At rest, it starts when its plan is ready: no part of it is skipped.
+                    schedule[:] = [motion.delayed(elapsed)]
+                else:
+                    # valid_from >= the base's (the core replans no earlier): replace the
+                    # base if it has not taken over yet, else follow it.
+                    while len(schedule) > 1 and schedule[-1].valid_from >= motion.valid_from:
+                        schedule.pop()
+                    schedule.append(motion)
+            self._goals_accepted += len(planned)
+            self._last_rejection = None
+            self._last_goal_time = ready  # the instant the new motions are in place
+            self._planned_end = max(schedule[-1].end_time
+                                    for schedule in self._schedules.values())
+            self._planned_duration = max(0.0, self._planned_end - ready)
+            schedules = {name: list(schedule) for name, schedule in self._schedules.items()}
+            self._diagnostics_due = True
         self.get_logger().info(
-            'goal ' + ', '.join(f'{name}={position:.6g}' for name, position in goal.items())
-            + f': {self._planned_duration:.3f} s')
-        self._publish_diagnostics()
-        self._planned_generation += 1
-        threading.Thread(target=self._publish_planned, daemon=True,
-                         args=(self._planned_generation, dict(self._motions), stamp)).start()
+            'goal ' + ', '.join(f'{name}={goal[name]:.6g}' for name in motions)
+            + f': {self._planned_duration:.3f} s'
+            + (f' ({count - len(serials)} goal(s) superseded)' if count > len(serials) else ''),
+            throttle_duration_sec=GOAL_LOG_THROTTLE)
+        if monotonic() >= self._planned_next:
+            self._publish_planned(stamp, schedules)  # stamped at the instant of the plan
+        else:
+            with self._lock:
+                self._planned_due = True  # from the then current instant, when its turn comes
 
-    def _publish_planned(self, generation: int, motions: Dict[str, object],
-                         stamp: RosTime) -> None:
-        """Build and publish ~/planned_trajectory off the executor (the stream goes on)."""
-        message = self.planned_trajectory(stamp, motions)
-        with self._planned_lock:
-            if generation == self._planned_generation and self.context.ok():
-                self._planned_pub.publish(message)
-
-    def _plan(self, goal: Dict[str, float],
-              now: float) -> Tuple[Dict[str, object], List[str]]:
+    def _plan(self, goal: Mapping[str, float], bases: Mapping[str, object], now: float,
+              replan_at: float, config: GeneratorConfig
+              ) -> Tuple[Dict[str, object], List[str], Dict[str, str]]:
         """
-        Plan the joints of `goal`; return the new motions and the joints planned from rest.
+        Plan the joints of `goal`: new motions, joints planned from rest, failed replans.
 
-        The caller commits the motions only if every joint planned.
+        A joint at rest at `now` is planned from rest at `now` (the caller delays it to the
+        instant its plan is ready); a moving one is replanned from `replan_at`. A failed plan
+        from rest rejects the goal (GoalRejected); a failed replan (joint -> why) is left to a
+        later batch: in exact arithmetic the core always finds one, at the latest from rest,
+        but far from t = 0 its limit checks can fail by rounding. The caller commits the
+        motions only if every joint at rest planned.
         """
         motions = {}
         fresh = []
         stale = []
+        failed = {}
         for name, position in goal.items():
-            motion = self._motions[name]
+            motion = bases[name]
+            if now >= motion.end_time:
+                try:
+                    motions[name] = config.planners[name].plan(motion.goal, position, now)
+                except (ValueError, RuntimeError) as error:
+                    raise GoalRejected(f'{name}: cannot plan to {position:.6g}: '
+                                       f'{error}') from None
+                fresh.append(name)
+                continue
             try:
-                if now >= motion.end_time:
-                    motions[name] = self._config.planners[name].plan(motion.goal, position, now)
-                    fresh.append(name)
-                else:
-                    motions[name] = motion.replanned(now, position)
-                    if self._motion_generation[name] != self._generation:
-                        stale.append(name)
+                motions[name] = motion.replanned(replan_at, position)
             except (ValueError, RuntimeError) as error:
-                raise GoalRejected(f'{name}: cannot plan to {position:.6g}: {error}') from None
+                failed[name] = str(error)
+                continue
+            if self._motion_generation[name] != self._generation:
+                stale.append(name)
         self._motion_generation.update({name: self._generation for name in fresh})
         if stale and self._reported_stale != self._generation:
             self._reported_stale = self._generation
             self.get_logger().info(f'{", ".join(stale)} replanned while moving: the new '
                                    'parameters apply to the next goal from rest')
-        return motions, fresh
+        return motions, fresh, failed
 
-    def _reject(self, reason: str) -> None:
-        self._goals_rejected += 1
-        self._last_rejection = reason
-        self.get_logger().warning(f'goal rejected: {reason}',
-                                  throttle_duration_sec=REJECTION_LOG_THROTTLE)
-        self._publish_diagnostics()
+    def _reject(self, reason: str, goals: int = 1, superseded: int = 0) -> None:
+        with self._lock:
+            self._goals_rejected += goals
+            self._goals_superseded += superseded
+            self._last_rejection = reason
+            self._diagnostics_due = True
+            # Throttled by hand: rclpy's throttled logging costs more than the check itself.
+            now = monotonic()
+            log = now >= self._rejection_log_next
+            if log:
+                self._rejection_log_next = now + REJECTION_LOG_THROTTLE
+                unlogged, self._rejections_unlogged = self._rejections_unlogged, 0
+            else:
+                self._rejections_unlogged += goals
+        if log:
+            more = f' ({unlogged} more rejected since the last message)' if unlogged else ''
+            self.get_logger().warning(f'goal rejected: {reason}{more}')
 
     # ---- output -----------------------------------------------------------------------------
 
     def _on_tick(self) -> None:
         stamp = self.get_clock().now()
-        states = self.sample(stamp.nanoseconds * 1e-9)
+        time = stamp.nanoseconds * 1e-9
+        with self._lock:
+            self._last_sample = max(self._last_sample, time)
+            for schedule in self._schedules.values():
+                while len(schedule) > 1 and schedule[1].valid_from <= time:
+                    del schedule[0]  # taken over for good
+            states = self._sample(time)
         message = JointTrajectory()
         message.header.stamp = stamp.to_msg()
         message.joint_names = list(self._names)
@@ -271,21 +492,27 @@ class TrajectoryGenerator(Node):
         self._setpoint_pub.publish(message)
 
     def planned_trajectory(self, stamp: RosTime,
-                           motions: Optional[Dict[str, object]] = None) -> JointTrajectory:
+                           motions: Optional[Mapping[str, object]] = None) -> JointTrajectory:
         """
         Sample every joint's motion from `stamp` until all rest, at rate_hz.
 
-        The first point is one period after `stamp` (header.stamp), the last one the first
-        sample at or after the end of the motion, at rest: time_from_start strictly increases
-        and the final velocity is zero, as a joint_trajectory_controller requires.
+        `motions` maps each joint to a motion or to a schedule (motions by valid_from, each
+        taking over at its valid_from); by default the node's current schedules. The first
+        point is one period after `stamp` (header.stamp), the last one the first sample at or
+        after the end of the motion, at rest: time_from_start strictly increases and the
+        final velocity is zero, as a joint_trajectory_controller requires.
         """
-        motions = self._motions if motions is None else motions
+        if motions is None:
+            with self._lock:
+                motions = {name: list(schedule) for name, schedule in self._schedules.items()}
+        schedules = {name: entry if isinstance(entry, (list, tuple)) else [entry]
+                     for name, entry in motions.items()}
         start = stamp.nanoseconds * 1e-9
         period = 1.0 / self._config.rate_hz
-        end = max(motion.end_time for motion in motions.values())
+        end = max(schedule[-1].end_time for schedule in schedules.values())
         count = max(1, math.ceil((end - start) / period - 1e-9))
         offsets = period * np.arange(1, count + 1)
-        states = [motions[name].evaluate(start + offsets) for name in self._names]
+        states = [evaluate_schedule(schedules[name], start + offsets) for name in self._names]
         message = JointTrajectory()
         message.header.stamp = stamp.to_msg()
         message.joint_names = list(self._names)
@@ -300,13 +527,24 @@ class TrajectoryGenerator(Node):
             time_from_start=seconds_to_duration(offsets[k])) for k in range(count)]
         return message
 
+    def _publish_due_diagnostics(self) -> None:
+        if self._diagnostics_due:
+            self._publish_diagnostics()
+
     def _publish_diagnostics(self) -> None:
         now = self._now()
         moving = self._moving(now)
+        with self._lock:
+            self._diagnostics_due = False
+            counts = (self._goals_accepted, self._goals_superseded, self._goals_rejected,
+                      self._plans_late, self._replans_failed)
+            rejection = self._last_rejection
+            planned_duration, planned_end = self._planned_duration, self._planned_end
+            lookahead = self._lookahead
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: motion'
         status.hardware_id = self.get_fully_qualified_name()
-        if self._last_rejection is not None:
+        if rejection is not None:
             status.level = DiagnosticStatus.WARN
             status.message = ('moving' if moving else 'idle') + '; last goal rejected'
         else:
@@ -319,12 +557,16 @@ class TrajectoryGenerator(Node):
             ('profile', config.profile),
             ('shaper', config.shaper),
             ('rate_hz', f'{config.rate_hz:g}'),
-            ('planned_duration_s', f'{self._planned_duration:.6f}'),
-            ('remaining_s', f'{max(0.0, self._planned_end - now):.6f}'),
-            ('goals_accepted', str(self._goals_accepted)),
-            ('goals_rejected', str(self._goals_rejected)),
-            ('last_goal_rejected', 'true' if self._last_rejection is not None else 'false'),
-            ('last_rejection_reason', self._last_rejection or ''),
+            ('planned_duration_s', f'{planned_duration:.6f}'),
+            ('remaining_s', f'{max(0.0, planned_end - now):.6f}'),
+            ('goals_accepted', str(counts[0])),
+            ('goals_superseded', str(counts[1])),
+            ('goals_rejected', str(counts[2])),
+            ('plans_late', str(counts[3])),
+            ('replans_failed', str(counts[4])),
+            ('lookahead_s', f'{lookahead:.6f}'),
+            ('last_goal_rejected', 'true' if rejection is not None else 'false'),
+            ('last_rejection_reason', rejection or ''),
         ]
         values += [(f'planner.{name}', planner.describe())
                    for name, planner in config.planners.items()]
@@ -400,12 +642,21 @@ def _run(node_factory, name: str, args: Optional[Sequence[str]], stop: threading
     return status
 
 
+def _started_generator() -> TrajectoryGenerator:
+    """Create the node, then keep the start-up heap out of the garbage collector's scans."""
+    node = TrajectoryGenerator()
+    # A full collection over everything imported (rclpy, numpy, scipy ...) takes tens of ms,
+    # during which no setpoint goes out; frozen objects are not scanned again.
+    gc.freeze()
+    return node
+
+
 def main(args: Optional[Sequence[str]] = None) -> int:
     """Entry point of the trajectory_generator executable; returns the exit status."""
-    # The planned trajectory is built on a worker thread: hand the interpreter back to the
-    # setpoint timer often (the default switch interval, 5 ms, would delay ticks).
+    # Goals are planned on a thread of their own: hand the interpreter back to the setpoint
+    # timer often (the default switch interval, 5 ms, would delay ticks).
     sys.setswitchinterval(2e-4)
-    return run_node(TrajectoryGenerator, NODE_NAME, args)
+    return run_node(_started_generator, NODE_NAME, args)
 
 
 if __name__ == '__main__':
