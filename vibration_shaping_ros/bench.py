@@ -44,11 +44,12 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from . import executables
 from .core.flexible_axis import FlexibleAxis
 from .core.limits import JointLimits, Mode
 from .core.methods import MotionPlanner
+from .executables import PACKAGE
 
-PACKAGE = 'vibration_shaping_ros'
 EXECUTABLE = 'trajectory_generator'
 NODE_NAME = 'trajectory_generator'
 
@@ -359,23 +360,10 @@ def params_yaml(method: str, rate_hz: float = RATE_HZ,
 
 def find_executable(package: str = PACKAGE, name: str = EXECUTABLE) -> str:
     """Find an installed executable the way `ros2 run` does; raise RuntimeError otherwise."""
-    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
-
     try:
-        prefix = get_package_prefix(package)
-    except PackageNotFoundError:
-        raise RuntimeError(f'package {package} not found on AMENT_PREFIX_PATH: build it '
-                           '(scripts/setup_env.sh) and source .ws/install/local_setup.bash'
-                           ) from None
-    folder = os.path.join(prefix, 'lib', package)
-    matches = []
-    for root, _, files in os.walk(folder):
-        matches += [os.path.join(root, f) for f in files
-                    if f == name and os.access(os.path.join(root, f), os.X_OK)]
-    if len(matches) != 1:
-        raise RuntimeError(f'expected one executable {name} in lib/{package} of the package '
-                           f'prefix, found {len(matches)}')
-    return matches[0]
+        return executables.find_executable(name, package)
+    except LookupError as error:
+        raise RuntimeError(str(error)) from None
 
 
 def _process_tree(pid: int) -> List[int]:

@@ -41,7 +41,8 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
-PACKAGE = 'vibration_shaping_ros'
+from .executables import find_executable, PACKAGE
+
 EXECUTABLES = ('flexible_axis_sim', 'trajectory_generator')
 TOLERANCE = 1e-4
 QUIET_S = 1.0
@@ -80,22 +81,10 @@ class Run:
 
 def executable(name: str) -> str:
     """Return the path of `name` as `ros2 run vibration_shaping_ros NAME` resolves it."""
-    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
-
     try:
-        prefix = get_package_prefix(PACKAGE)
-    except (PackageNotFoundError, ValueError, OSError) as error:
-        raise DemoError(f'{PACKAGE} is not installed where AMENT_PREFIX_PATH looks ({error}); '
-                        'run scripts/setup_env.sh and source .ws/install/local_setup.bash, or '
-                        'use scripts/demo.sh') from None
-    matches = []
-    for folder, _, files in os.walk(os.path.join(prefix, 'lib', PACKAGE)):
-        matches += [os.path.join(folder, f) for f in files
-                    if f == name and os.access(os.path.join(folder, f), os.X_OK)]
-    if len(matches) != 1:
-        raise DemoError(f'expected one executable {name} in {prefix}/lib/{PACKAGE}, found '
-                        f'{matches or "none"}')
-    return matches[0]
+        return find_executable(name, PACKAGE)
+    except LookupError as error:
+        raise DemoError(f'{error}; or use scripts/demo.sh') from None
 
 
 def default_params_file() -> str:
