@@ -14,10 +14,9 @@ else comes from the hypothesis profile test/conftest.py loads ('dev', or 'ci' un
 from __future__ import annotations
 
 import math
-import os
 
-from hypothesis import (assume, currently_in_test_context, event, given, HealthCheck, settings,
-                        strategies as st)
+from hypothesis import assume, currently_in_test_context, event, given, strategies as st
+from hypothesis_settings import example_settings as _settings
 import numpy as np
 import pytest
 
@@ -28,21 +27,6 @@ from vibration_shaping_ros.core.shapers import SHAPER_NAMES
 
 TOLERANCE = 1e-6          # relative, on every limit (the library's LIMIT_TOLERANCE)
 EI_SHAPERS = ('ei', '2hump_ei', '3hump_ei')
-
-
-def _settings(examples: int) -> settings:
-    """
-    Return settings with `examples` per test (VSR_HYPOTHESIS_EXAMPLES=N overrides).
-
-    Everything else comes from the profile test/conftest.py loads ('dev' or, under CI, the
-    derandomized 'ci'); derandomized when no profile is loaded.
-    """
-    count = int(os.environ.get('VSR_HYPOTHESIS_EXAMPLES', examples))
-    extra = {}
-    if getattr(settings, '_current_profile', 'default') in (None, 'default'):
-        extra['derandomize'] = True
-    return settings(max_examples=count, deadline=None, **extra,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 
 def _log_uniform(low_exponent: float, high_exponent: float) -> st.SearchStrategy:

@@ -16,10 +16,10 @@ Residual of one mode (derived in test_profiles.py): R = |int a(t) e^{(s - j wd)(
 from __future__ import annotations
 
 import math
-import os
 import random
 
-from hypothesis import given, HealthCheck, settings, strategies as st
+from hypothesis import given, strategies as st
+from hypothesis_settings import example_settings as _settings
 import numpy as np
 import pytest
 
@@ -37,21 +37,6 @@ UNDAMPED = Mode(2.7, 0.0)
 CANCELLING = {'damped_jerk': MODE, 'jerk_limited': UNDAMPED, 'ruckig+zvd': MODE}
 OTHERS = ('ruckig', 'quintic', 'trapezoid', 'cubic', 'ruckig+zv', 'damped_jerk+zv',
           'jerk_limited+mzv', 'trapezoid+zvd')
-
-
-def _settings(examples: int) -> settings:
-    """
-    Return settings with `examples` per test (VSR_HYPOTHESIS_EXAMPLES=N overrides).
-
-    Everything else comes from the profile test/conftest.py loads ('dev' or, under CI, the
-    derandomized 'ci'); derandomized when no profile is loaded.
-    """
-    count = int(os.environ.get('VSR_HYPOTHESIS_EXAMPLES', examples))
-    extra = {}
-    if getattr(settings, '_current_profile', 'default') in (None, 'default'):
-        extra['derandomize'] = True
-    return settings(max_examples=count, deadline=None, **extra,
-                    suppress_health_check=[HealthCheck.too_slow])
 
 
 # --- independent checks -------------------------------------------------------------------------
