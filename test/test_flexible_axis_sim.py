@@ -22,6 +22,7 @@ if 'OPENBLAS_NUM_THREADS' not in os.environ:
     os.environ['OPENBLAS_NUM_THREADS'] = '1'
 
 from builtin_interfaces.msg import Duration, Time
+from installed import installed_executable
 import numpy as np
 import pytest
 from rclpy.node import Node
@@ -679,30 +680,8 @@ def test_node_gap_restart_and_no_blow_up(rclpy_context, tmp_path):
 # ---- the installed executable ------------------------------------------------------------------
 
 
-def installed(name):
-    """Return the executable as `ros2 run vibration_shaping_ros NAME` finds it, and an env."""
-    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
-
-    env = dict(os.environ)
-    try:
-        prefix = get_package_prefix(PACKAGE)
-    except (PackageNotFoundError, ValueError, OSError):  # OSError: no AMENT_PREFIX_PATH
-        prefix = str(ROOT / '.ws' / 'install' / PACKAGE)
-        if not (Path(prefix) / 'share' / 'ament_index' / 'resource_index' / 'packages'
-                / PACKAGE).is_file():
-            pytest.skip('no colcon install of the package (run scripts/setup_env.sh)')
-    path = Path(prefix) / 'lib' / PACKAGE / name
-    if not (path.is_file() and os.access(path, os.X_OK)):
-        pytest.skip(f'{name} is not installed in {prefix} (run scripts/setup_env.sh)')
-    site = [str(p) for p in sorted(Path(prefix).glob('lib/python*/site-packages'))]
-    env['PYTHONPATH'] = os.pathsep.join(site + [env.get('PYTHONPATH', '')])
-    env['PYTHONUNBUFFERED'] = '1'
-    env.setdefault('OPENBLAS_NUM_THREADS', '1')
-    return str(path), env
-
-
-def test_installed_executable_runs_and_stops_cleanly(rclpy_context, tmp_path):
-    executable, env = installed('flexible_axis_sim')
+def test_installed_executable_runs_and_stops_cleanly(rclpy_context, monkeypatch, tmp_path):
+    executable, env = installed_executable(monkeypatch, 'flexible_axis_sim')
     process = subprocess.Popen([executable, '--ros-args', '--params-file', str(CONFIG)],
                                cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT, text=True)
@@ -733,8 +712,8 @@ def test_installed_executable_runs_and_stops_cleanly(rclpy_context, tmp_path):
     assert 'first setpoint' in output
 
 
-def test_installed_executable_refuses_bad_parameters(tmp_path):
-    executable, env = installed('flexible_axis_sim')
+def test_installed_executable_refuses_bad_parameters(monkeypatch, tmp_path):
+    executable, env = installed_executable(monkeypatch, 'flexible_axis_sim')
     config = load_config()
     config[OWN]['ros__parameters']['joints']['elbow'].update(
         {'masses': [1.0, 2.0], 'stiffnesses': [100.0]})

@@ -23,11 +23,11 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from installed import installed_executable
 import numpy as np
 import pytest
 from rclpy.node import Node
 from test_trajectory_generator import (
-    _installed_executable,
     CONFIG,
     Harness,
     load_config,
@@ -185,7 +185,7 @@ def check_continuous(stamps, positions, velocities, accelerations):
 
 
 def test_goal_storm(rclpy_context, monkeypatch, tmp_path, request):
-    executable, env = _installed_executable(monkeypatch, 'trajectory_generator')
+    executable, env = installed_executable(monkeypatch, 'trajectory_generator')
     rate_hz = load_config()['/**/trajectory_generator']['ros__parameters']['rate_hz']
     namespace = unique_namespace()
     node_out = open(tmp_path / 'node.log', 'w+')

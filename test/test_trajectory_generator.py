@@ -16,6 +16,7 @@ import time
 
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
+from installed import installed_executable
 import numpy as np
 import pytest
 from rclpy.node import Node
@@ -525,38 +526,8 @@ def test_launch_file_describes_both_nodes():
 # ---- the installed executable ------------------------------------------------------------------
 
 
-def _installed_executable(monkeypatch, name):
-    """Find `name` as `ros2 run vibration_shaping_ros NAME` does; skip without an install."""
-    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
-
-    try:
-        prefix = get_package_prefix(PACKAGE)
-    except (PackageNotFoundError, ValueError):
-        fallback = ROOT / '.ws' / 'install' / PACKAGE
-        if not (fallback / 'share' / 'ament_index' / 'resource_index' / 'packages'
-                / PACKAGE).is_file():
-            pytest.skip('no colcon install of the package (run scripts/setup_env.sh)')
-        monkeypatch.setenv('AMENT_PREFIX_PATH', os.pathsep.join(
-            filter(None, [str(fallback), os.environ.get('AMENT_PREFIX_PATH')])))
-        prefix = get_package_prefix(PACKAGE)
-    matches = []
-    for folder, _, files in os.walk(os.path.join(prefix, 'lib', PACKAGE)):
-        for file in files:
-            path = os.path.join(folder, file)
-            if file == name and os.access(path, os.X_OK):
-                matches.append(path)
-    assert len(matches) == 1, f'{name} in {prefix}: {matches}'
-    env = dict(os.environ)
-    # what sourcing the workspace does: its Python packages ahead of everything else
-    site = sorted(Path(prefix).glob('lib/python*/site-packages'))
-    env['PYTHONPATH'] = os.pathsep.join(
-        filter(None, [str(p) for p in site] + [os.environ.get('PYTHONPATH')]))
-    env['PYTHONUNBUFFERED'] = '1'
-    return matches[0], env
-
-
 def test_installed_executable_end_to_end(rclpy_context, monkeypatch, tmp_path):
-    executable, env = _installed_executable(monkeypatch, 'trajectory_generator')
+    executable, env = installed_executable(monkeypatch, 'trajectory_generator')
     out, err = open(tmp_path / 'stdout', 'w+'), open(tmp_path / 'stderr', 'w+')
     namespace = unique_namespace()
     # the namespace also checks that the YAML's node sections match a namespaced node
@@ -611,7 +582,7 @@ def test_installed_executable_end_to_end(rclpy_context, monkeypatch, tmp_path):
 
 
 def test_installed_executable_refuses_bad_parameters(monkeypatch, tmp_path):
-    executable, env = _installed_executable(monkeypatch, 'trajectory_generator')
+    executable, env = installed_executable(monkeypatch, 'trajectory_generator')
     config = load_config()
     config[GENERIC]['ros__parameters']['joints']['elbow']['damping_ratios'] = [1.5]
     result = subprocess.run([executable, '--ros-args', '--params-file',
