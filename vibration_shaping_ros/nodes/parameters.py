@@ -36,16 +36,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from vibration_shaping_ros.core.limits import JointLimits, Mode
+from vibration_shaping_ros.core.methods import PROFILES
+from vibration_shaping_ros.core.shapers import SHAPER_NAMES
 
 #: Per-joint parameter suffixes (``joints.<name>.<suffix>``).
 MODE_KEYS = ('frequencies_hz', 'damping_ratios')
 LIMIT_KEYS = ('max_velocity', 'max_acceleration', 'max_jerk')
 BOUND_KEYS = ('min_position', 'max_position')
 
-#: Profiles and shapers the generator knows (the core has the last word: see _planner_names).
-PROFILE_NAMES = ('ruckig', 'trapezoid', 'cubic', 'quintic', 'jerk_limited', 'damped_jerk',
-                 'auto')
-SHAPER_NAMES = ('none', 'zv', 'mzv', 'zvd', 'zvdd', 'ei', '2hump_ei', '3hump_ei')
+#: Profiles the generator knows: the core's, and auto (core/auto.py).
+PROFILE_NAMES = PROFILES + ('auto',)
 
 DEFAULT_RATE_HZ = 500.0
 DEFAULT_PROFILE = 'damped_jerk'
@@ -325,22 +325,6 @@ def joints_from_node(node: Node, with_limits: bool = True) -> Tuple[JointConfig,
     return joints_from_values(values, with_limits)
 
 
-def _planner_names() -> Tuple[Optional[Sequence[str]], Optional[Sequence[str]]]:
-    """Return the profile and shaper names the core knows, when it publishes them."""
-    profiles = shapers = None
-    try:
-        from vibration_shaping_ros.core import methods
-        profiles = getattr(methods, 'PROFILES', None)
-    except ImportError:  # pragma: no cover - core incomplete
-        pass
-    try:
-        from vibration_shaping_ros.core import shapers as shaper_module
-        shapers = getattr(shaper_module, 'SHAPERS', None)
-    except ImportError:  # pragma: no cover - core incomplete
-        pass
-    return profiles, shapers
-
-
 def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
     """Build (and so validate) the generator's whole configuration; raises ParameterError."""
     from vibration_shaping_ros.core.auto import AutoPlanner
@@ -353,13 +337,12 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
         raise ParameterError('rate_hz', f'must be finite and > 0, got {rate_hz!r}')
     profile = str(values.get('profile') or DEFAULT_PROFILE)
     shaper = str(values.get('shaper') or DEFAULT_SHAPER)
-    known_profiles, known_shapers = _planner_names()
-    if known_profiles is not None and profile not in set(known_profiles) | {'auto'}:
+    if profile not in PROFILE_NAMES:
         raise ParameterError('profile', f'unknown profile {profile!r} (choose from '
-                                        f'{", ".join(sorted(known_profiles))})')
-    if known_shapers is not None and shaper != 'none' and shaper not in known_shapers:
-        raise ParameterError('shaper', f'unknown shaper {shaper!r} (choose from none, '
-                                       f'{", ".join(sorted(known_shapers))})')
+                                        f'{", ".join(sorted(PROFILE_NAMES))})')
+    if shaper not in SHAPER_NAMES:
+        raise ParameterError('shaper', f'unknown shaper {shaper!r} (choose from '
+                                       f'{", ".join(SHAPER_NAMES)})')
 
     initial = values.get('initial_positions')
     initial = [0.0] * len(joints) if not initial else [float(x) for x in initial]
@@ -393,12 +376,7 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
                                                  limits=joint.limits, modes=joint.modes)
         except ValueError as error:
             text = str(error)
-            if (known_profiles is None and 'profile' in text) or (
-                    known_profiles is not None and profile not in known_profiles):
-                parameter = 'profile'
-            elif known_shapers is None and 'shaper' in text:
-                parameter = 'shaper'
-            elif not joint.modes and 'mode' in text:
+            if not joint.modes and 'mode' in text:
                 parameter = joint_parameter(joint.name, 'frequencies_hz')
             else:
                 parameter = f'joints.{joint.name}'
