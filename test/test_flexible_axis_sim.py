@@ -549,8 +549,10 @@ def test_node_deflection_matches_the_offline_prediction(rclpy_context):
                     harness.setpoint_pub.publish(bad[(sent // 150) % len(bad)])
                 sent += 1
             time.sleep(0.002)
+        # the last grid instant at or before the last setpoint must have been received
+        last_instant = points[-1].time_ns // MS * MS
         assert harness.wait_for(lambda: harness.deflection and stamps_ns(
-            harness.deflection[-1:])[0] >= points[-1].time_ns - 2 * MS, 30.0)
+            harness.deflection[-1:])[0] >= last_instant, 30.0)
     finally:
         harness.close()
     assert sim.setpoints_accepted == len(points), (sim.drops, sim.setpoints_accepted)
@@ -562,7 +564,7 @@ def test_node_deflection_matches_the_offline_prediction(rclpy_context):
     stamps = stamps_ns(harness.deflection)
     assert np.all(np.diff(stamps) == MS)  # every instant of the grid, in order
     assert stamps[0] == -(-points[0].time_ns // MS) * MS
-    assert stamps[-1] == points[-1].time_ns // MS * MS
+    assert stamps[-1] == last_instant
     assert np.array_equal(stamps, stamps_ns(harness.joint_states))
     assert np.array_equal(stamps, stamps_ns(harness.load))
     axes = plant_axes()
