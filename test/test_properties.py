@@ -6,6 +6,7 @@ For any valid input, `methods.plan` either returns a motion that
 - never exceeds the velocity, acceleration, jerk and position limits on a dense sample of our
   own (uniform grid + every event time and both one-sided limits), except the jerk of the
   cubic and trapezoid profiles, whose acceleration jumps: they must report an infinite peak jerk,
+- and samples the same through the fast single-instant sampler (state_at) as through evaluate,
 or raises ValueError / RuntimeError with a message. Invalid inputs raise ValueError.
 
 Example counts are small by default (VSR_HYPOTHESIS_EXAMPLES=N runs N per test); everything
@@ -19,6 +20,7 @@ from hypothesis import assume, currently_in_test_context, event, given, strategi
 from hypothesis_settings import example_settings as _settings
 import numpy as np
 import pytest
+from sampler_check import assert_sampler_agrees
 
 from vibration_shaping_ros.core import methods
 from vibration_shaping_ros.core.limits import JointLimits, Mode
@@ -66,7 +68,11 @@ def cases(draw, profiles=PROFILES, shapers=SHAPER_NAMES):
 
 
 # --- the dense check (independent of ShapedMotion.peaks) ----------------------------------------
-def dense_times(motion, count=3001):
+DENSE_GRID = 3001
+SAMPLER_TOLERANCE = 1e-8  # state_at vs evaluate, relative to each derivative's peak
+
+
+def dense_times(motion, count=DENSE_GRID):
     """Uniform grid over the motion, every event time and its one-sided neighbours."""
     events = motion.event_times()
     events = events[(events >= motion.start_time) & (events <= motion.end_time)]
@@ -113,6 +119,8 @@ def check_motion(motion, profile, limits, start, goal, start_time):
     assert np.min(states[0]) >= min(start, goal) - margin
     assert np.max(states[0]) <= max(start, goal) + margin
     assert not motion.limit_violations()
+    assert_sampler_agrees(motion, np.linspace(motion.start_time, motion.end_time, DENSE_GRID),
+                          SAMPLER_TOLERANCE, peaks=states)
 
 
 def plan_or_explain(method, start, goal, limits, modes, start_time):

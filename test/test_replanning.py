@@ -4,7 +4,8 @@ Replanning while moving: ShapedMotion.replanned(t, goal) (DESIGN.md, "Replanning
 After every replan: position, velocity and acceleration are continuous at the replan instant
 and at every later event (one-sided limits compared; the left limit at the instant is the
 previous motion's), every limit holds from the instant on (motion.limit_violations(t) and a
-dense check of our own, including acceleration jumps for the jerk-bounded profiles), and the
+dense check of our own, including acceleration jumps for the jerk-bounded profiles), the fast
+sampler (state_at) agrees with evaluate, and the
 final goal is reached exactly. For the methods that cancel the design mode, the residual
 vibration after the last goal, computed by our own quadrature over the whole commanded
 acceleration (stitched from the successive motions, each on the interval where it is valid),
@@ -22,6 +23,7 @@ from hypothesis import given, strategies as st
 from hypothesis_settings import example_settings as _settings
 import numpy as np
 import pytest
+from sampler_check import assert_sampler_agrees
 
 from vibration_shaping_ros.core import methods
 from vibration_shaping_ros.core.limits import JointLimits, Mode
@@ -29,6 +31,7 @@ from vibration_shaping_ros.core.methods import UNBOUNDED_JERK_PROFILES
 
 TOLERANCE = 1e-6           # relative, on every limit (the library's LIMIT_TOLERANCE)
 CONTINUITY = 1e-7          # relative, on one-sided limits at replan instants and events
+SAMPLER_TOLERANCE = 1e-8   # state_at vs evaluate, relative to each derivative's peak
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(16)
 
 LIMITS = JointLimits(1.0, 3.0, 40.0)
@@ -81,6 +84,7 @@ def check_limits(motion, since, method):
                             events - offset, events + offset])
     times = times[times >= since]
     states = motion.evaluate(times)
+    assert_sampler_agrees(motion, times[:1500], SAMPLER_TOLERANCE, peaks=states)
     scale = 1 + TOLERANCE
     assert np.max(np.abs(states[1])) <= limits.max_velocity * scale
     assert np.max(np.abs(states[2])) <= limits.max_acceleration * scale

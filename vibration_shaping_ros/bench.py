@@ -3,8 +3,9 @@ Benchmarks of the core and of the trajectory_generator node (`vibration-shaping 
 
 Core (in this process, no ROS):
 - planning one goal for 6 joints with 2 modes each (MotionPlanner.plan: reference, smoothing
-  filter and shaper, ready to sample), for damped_jerk+zv and ruckig+zvd;
-- sampling one setpoint for the 6 joints (ShapedMotion.evaluate at one time per joint, as the
+  filter and shaper, and its MotionSampler: ready to sample), for damped_jerk+zv and
+  ruckig+zvd;
+- sampling one setpoint for the 6 joints (ShapedMotion.state_at at one time per joint, as the
   node's timer does), all joints moving;
 - replanning one moving joint (ShapedMotion.replanned);
 - the real-time factor of StreamingSimulator for 6 joints x 3 modes fed at 1 kHz.
@@ -212,13 +213,7 @@ def _move(rep: int, index: int) -> Tuple[float, float]:
 
 def sample_setpoint(motions: Sequence[Any], time_s: float) -> np.ndarray:
     """Sample every joint at `time_s` as TrajectoryGenerator.sample does: shape (4, joints)."""
-    states = np.zeros((4, len(motions)))
-    for column, motion in enumerate(motions):
-        if time_s > motion.end_time:
-            states[0, column] = motion.goal
-        else:
-            states[:, column] = motion.evaluate(np.array([time_s]))[:, 0]
-    return states
+    return np.array([motion.state_at(time_s) for motion in motions]).T
 
 
 def bench_plan(method: str, budget: Budget) -> Dict[str, Any]:
@@ -230,7 +225,7 @@ def bench_plan(method: str, budget: Budget) -> Dict[str, Any]:
         for index, planner in enumerate(chain):
             start, target = _move(rep, index)
             begin = time.perf_counter_ns()
-            planner.plan(start, target, 10.0 * rep)
+            planner.plan(start, target, 10.0 * rep).sampler  # ready to sample
             per_joint.append((time.perf_counter_ns() - begin) * 1e-9)
 
     goal(0)  # warm-up (imports, caches)

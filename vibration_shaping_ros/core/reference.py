@@ -44,11 +44,11 @@ def derivatives_at(coefficients: np.ndarray, local: np.ndarray, orders: int) -> 
     """
     Evaluate derivatives 0..orders-1 of polynomials at `local`.
 
-    `coefficients` (..., DEGREE + 1) are ascending; `local` has the same leading shape. The
-    result has shape (orders, ...).
+    `coefficients` (n, DEGREE + 1) are ascending, `local` (n,); the result is (orders, n)
+    (or (orders,) for one polynomial, `coefficients` (DEGREE + 1,) and a scalar `local`).
     """
-    powers = local[..., None] ** _POWERS
-    return np.einsum('...i,kij,...j->k...', coefficients, _DERIVATIVE[:orders], powers)
+    powers = np.asarray(local)[..., None] ** _POWERS
+    return ((coefficients @ _DERIVATIVE[:orders]) * powers).sum(-1)
 
 
 @dataclass(frozen=True)

@@ -20,9 +20,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .limits import JointLimits
-from .reference import PiecewiseReference, polynomial_reference, ruckig_reference, State
+from .reference import DEGREE, PiecewiseReference, polynomial_reference, ruckig_reference, State
+from .sampler import MotionSampler
 from .shapers import identity, Shaper
-from .smoothing import FilteredReference, SmoothingFilter
+from .smoothing import FilteredReference, MAX_ORDERS, SmoothingFilter
 
 LIMIT_TOLERANCE = 1e-6
 """Relative tolerance on every limit check (velocity, acceleration, jerk, position)."""
@@ -112,15 +113,31 @@ class ShapedMotion:
         """Prepare the smoothing filter's output over the reference (once per motion)."""
         return FilteredReference(self.smoothing, self.reference)
 
-    def evaluate(self, times: ArrayLike) -> np.ndarray:
-        """Position, velocity, acceleration and jerk at `times` (s): shape (4, n)."""
+    @cached_property
+    def sampler(self) -> MotionSampler:
+        """Return the fast exact single-instant evaluator (built on first use, then kept)."""
+        return MotionSampler.of(self)
+
+    def state_at(self, time: float) -> Tuple[float, float, float, float]:
+        """Return (position, velocity, acceleration, jerk) at one instant `time` (s), exact."""
+        return self.sampler.state(time)
+
+    def evaluate(self, times: ArrayLike, orders: int = 4) -> np.ndarray:
+        """
+        Position, velocity, acceleration and jerk at `times` (s): shape (4, n).
+
+        `orders` (1..MAX_ORDERS) asks for derivatives 0..orders-1 instead: (orders, n).
+        """
         times = np.atleast_1d(np.asarray(times, dtype=float))
         shifted = (times[:, None] - self.shaper.times[None, :]).ravel()
         if self.smoothing is not None:
-            base = self._filtered.outputs(shifted)
+            base = self._filtered.outputs(shifted, orders)
         else:
-            base = self.reference.derivatives(shifted, 4)
-        values = base.reshape(4, len(times), -1) @ self.shaper.amplitudes
+            if not 1 <= orders <= MAX_ORDERS:
+                raise ValueError(f'orders must be 1..{MAX_ORDERS}, got {orders}')
+            base = np.zeros((orders, len(shifted)))  # a reference has degree DEGREE
+            base[:DEGREE + 1] = self.reference.derivatives(shifted, min(orders, DEGREE + 1))
+        values = base.reshape(orders, len(times), -1) @ self.shaper.amplitudes
         # At rest exactly at the goal from the end on (the filters reach it up to rounding).
         after = times >= self.end_time
         values[0] = np.where(after, self.goal, values[0])
@@ -185,8 +202,11 @@ class ShapedMotion:
     def delayed(self, delay: float) -> 'ShapedMotion':
         """Return the same motion started `delay` s later (only valid from rest)."""
         reference = replace(self.reference, breaks=self.reference.breaks + delay)
-        return replace(self, reference=reference, start_time=self.start_time + delay,
-                       valid_from=self.valid_from + delay)
+        motion = replace(self, reference=reference, start_time=self.start_time + delay,
+                         valid_from=self.valid_from + delay)
+        if 'sampler' in self.__dict__:  # already built: shift it rather than rebuild it
+            motion.__dict__['sampler'] = self.sampler.delayed(delay)
+        return motion
 
     def replanned(self, time: float, goal: float) -> 'ShapedMotion':
         """

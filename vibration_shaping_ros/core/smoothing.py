@@ -46,6 +46,8 @@ def _gamma_ratio(order: ArrayLike, x: ArrayLike) -> np.ndarray:
 
 
 _ORDERS = np.arange(1.0, DEGREE + 2.0)
+MAX_ORDERS = DEGREE + 2
+"""Derivatives 0..DEGREE + 1 of a filtered reference are available (FilteredReference)."""
 _SIGNS = (-1.0) ** np.arange(DEGREE + 1)
 
 
@@ -100,14 +102,14 @@ class SmoothingFilter:
 def _integral_terms(coefficients: np.ndarray, local: np.ndarray,
                     decay: float) -> Tuple[np.ndarray, np.ndarray]:
     """
-    Return G(sigma) = int_0^sigma e^{-s (sigma - u)} p(u) du and p, p', p'' at sigma.
+    Return G(sigma) = int_0^sigma e^{-s (sigma - u)} p(u) du and p, p', ..., p^(DEGREE) there.
 
     G = sum_k (-1)^k p^(k)(sigma) sigma^{k+1} P(k+1, s sigma) / (s sigma)^{k+1}, exact for p of
     degree <= DEGREE with ascending `coefficients` (n, DEGREE + 1) at `local` (n,).
     """
     derivative = derivatives_at(coefficients, local, DEGREE + 1)
     weights = _SIGNS * local[:, None] ** _ORDERS * _gamma_ratio(_ORDERS, decay * local[:, None])
-    return np.einsum('kn,nk->n', derivative, weights), derivative[:3]
+    return np.einsum('kn,nk->n', derivative, weights), derivative
 
 
 class FilteredReference:
@@ -139,25 +141,31 @@ class FilteredReference:
         self._states = states
         self._fade = math.exp(-decay * smoothing.length)
 
-    def _state(self, times: np.ndarray) -> np.ndarray:
-        """Return E and its first three derivatives at `times` (s): (4, n); 0 before start."""
+    def _state(self, times: np.ndarray, orders: int) -> np.ndarray:
+        """Return E and its derivatives up to `orders` - 1 at `times` (s); 0 before start."""
         index = np.searchsorted(self._starts, times, side='right') - 1
         before = index < 0
         index = np.maximum(index, 0)
         local = np.where(before, 0.0, times - self._starts[index])
         decay = self.smoothing.decay
         integral, motion = _integral_terms(self._coefficients[index], local, decay)
-        result = np.empty((4, len(times)))
+        result = np.empty((orders, len(times)))
         result[0] = np.exp(-decay * local) * self._states[index] + integral
-        for order in range(1, 4):
+        for order in range(1, orders):
             result[order] = motion[order - 1] - decay * result[order - 1]
         return np.where(before, 0.0, result)
 
-    def outputs(self, times: ArrayLike) -> np.ndarray:
-        """Return position, velocity, acceleration and jerk at `times` (s): shape (4, n)."""
+    def outputs(self, times: ArrayLike, orders: int = 4) -> np.ndarray:
+        """
+        Return derivatives 0..orders-1 (position, velocity, ...) at `times` (s): (orders, n).
+
+        Up to MAX_ORDERS orders (E^(n) = q^(n-1) - s E^(n-1) needs q^(n-1) <= DEGREE).
+        """
+        if not 1 <= orders <= MAX_ORDERS:
+            raise ValueError(f'orders must be 1..{MAX_ORDERS}, got {orders}')
         times = np.atleast_1d(np.asarray(times, dtype=float))
         length = self.smoothing.length
-        both = self._state(np.concatenate([times, times - length]))
+        both = self._state(np.concatenate([times, times - length]), orders)
         now, then = both[:, :len(times)], both[:, len(times):]
         result = self.smoothing.height * (now - self._fade * then)
         result[0] += self.offset

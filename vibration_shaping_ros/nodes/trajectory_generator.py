@@ -254,17 +254,11 @@ class TrajectoryGenerator(Node):
     def sample(self, time: float) -> np.ndarray:
         """Sample every joint at `time`: position, velocity, acceleration, jerk (4, joints)."""
         with self._lock:
-            return self._sample(time)
+            return np.array(self._sample(time)).T
 
-    def _sample(self, time: float) -> np.ndarray:
-        states = np.zeros((4, len(self._names)))
-        for column, name in enumerate(self._names):
-            motion = motion_at(self._schedules[name], time)
-            if time > motion.end_time:
-                states[0, column] = motion.goal  # at rest (the core's contract); cheap
-            else:
-                states[:, column] = motion.evaluate(np.array([time]))[:, 0]
-        return states
+    def _sample(self, time: float) -> List[Tuple[float, float, float, float]]:
+        """(position, velocity, acceleration, jerk) of each joint at `time` (exact, fast)."""
+        return [motion_at(self._schedules[name], time).state_at(time) for name in self._names]
 
     # ---- parameters -------------------------------------------------------------------------
 
@@ -351,6 +345,8 @@ class TrajectoryGenerator(Node):
             goals = len({serial for _, serial in pending.values()})
             self._reject(str(error), goals, superseded=count - goals)
             return
+        for motion in motions.values():
+            motion.sampler  # built here, off the stream's thread (a delayed copy shifts it)
         for name, reason in failed.items():
             self.get_logger().warning(f'{name}: replan to {goal[name]:.6g} failed ({reason}); '
                                       'trying again', throttle_duration_sec=GOAL_LOG_THROTTLE)
@@ -487,8 +483,8 @@ class TrajectoryGenerator(Node):
         message.header.stamp = stamp.to_msg()
         message.joint_names = list(self._names)
         message.points = [JointTrajectoryPoint(
-            positions=states[0].tolist(), velocities=states[1].tolist(),
-            accelerations=states[2].tolist(), time_from_start=Duration())]
+            positions=[state[0] for state in states], velocities=[state[1] for state in states],
+            accelerations=[state[2] for state in states], time_from_start=Duration())]
         self._setpoint_pub.publish(message)
 
     def planned_trajectory(self, stamp: RosTime,

@@ -1,0 +1,124 @@
+"""
+Tests of MotionSampler: the fast single-instant evaluation equals the exact evaluator.
+
+The reference here is ShapedMotion.evaluate (itself tested against closed forms and brute-force
+convolution elsewhere); phi_k is checked against its series summed in exact rationals.
+"""
+from fractions import Fraction
+import math
+
+import numpy as np
+import pytest
+from sampler_check import assert_sampler_agrees
+
+from vibration_shaping_ros.core import sampler as sampler_module
+from vibration_shaping_ros.core.limits import JointLimits, Mode
+from vibration_shaping_ros.core.methods import MotionPlanner, PROFILES
+from vibration_shaping_ros.core.sampler import MotionSampler, phi_3_to_6
+from vibration_shaping_ros.core.shapers import SHAPER_NAMES
+
+LIMITS = JointLimits(1.5, 8.0, 150.0)
+MODES = (Mode(5.0, 0.05), Mode(17.0, 0.02))
+ROS_EPOCH = 1.8e9  # s: absolute ROS times are this large
+
+
+def methods():
+    return [profile if shaper == 'none' else f'{profile}+{shaper}'
+            for profile in PROFILES for shaper in SHAPER_NAMES]
+
+
+def sampled(motion, times):
+    return np.array([motion.state_at(t) for t in times]).T
+
+
+def off_event_times(motion, count=600, seed=0):
+    """Random instants over the motion and around it, none within 1 us of an event."""
+    rng = np.random.default_rng(seed)
+    span = motion.end_time - motion.start_time
+    times = rng.uniform(motion.start_time - 0.1 * span, motion.end_time + 0.1 * span, count)
+    events = motion.event_times()
+    nearest = np.min(np.abs(times[:, None] - events[None, :]), axis=1)
+    return times[nearest > 1e-6]
+
+
+def phi_exact(k, x):
+    return float(sum(Fraction(x) ** i / math.factorial(i + k) for i in range(60)))
+
+
+@pytest.mark.parametrize('x', [-1.0, -0.73, -0.1, -1e-9, 0.0, 1e-9, 0.2, 0.999, 1.0])
+def test_phi_matches_its_series_in_exact_rationals(x):
+    for k, value in zip(range(3, 7), phi_3_to_6(x)):
+        assert value == pytest.approx(phi_exact(k, x), rel=1e-15, abs=0)
+
+
+@pytest.mark.parametrize('start_time', [0.0, ROS_EPOCH])
+@pytest.mark.parametrize('method', methods())
+def test_every_method_samples_exactly(method, start_time):
+    motion = MotionPlanner.from_method(method, LIMITS, MODES).plan(0.2, 1.1, start_time)
+    assert_sampler_agrees(motion, off_event_times(motion))
+
+
+def test_rest_before_and_after_the_motion_is_exact():
+    motion = MotionPlanner.from_method('damped_jerk+zvd', LIMITS, MODES).plan(0.2, 1.1, 3.0)
+    for time in (motion.start_time - 5.0, motion.start_time - 1e-9):
+        assert motion.state_at(time) == (0.2, 0.0, 0.0, 0.0)
+    # at the start itself the jerk jumps (right-continuous): position, velocity, acceleration
+    np.testing.assert_allclose(motion.state_at(motion.start_time)[:3], (0.2, 0.0, 0.0),
+                               rtol=0, atol=1e-15)
+    for time in (motion.end_time, motion.end_time + 1e-9, motion.end_time + 1e6):
+        assert motion.state_at(time) == (1.1, 0.0, 0.0, 0.0)
+
+
+def test_right_continuous_at_event_times():
+    """At an event the sampler gives the limit from the right (jerk jumps there)."""
+    motion = MotionPlanner.from_method('jerk_limited+zv', LIMITS, MODES).plan(0.0, 1.0, 0.0)
+    events = motion.event_times()[1:-1]
+    right = motion.evaluate(events + 1e-9)
+    left = motion.evaluate(events - 1e-9)
+    jumps = np.abs(right[3] - left[3]) > 1.0
+    assert jumps.any()
+    fast = sampled(motion, events)
+    np.testing.assert_allclose(fast[3], right[3], rtol=0, atol=1e-6 * LIMITS.max_jerk)
+    np.testing.assert_allclose(fast[:3], right[:3], rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize('damping', [0.3, 0.9])
+def test_fast_decays_are_cut_into_short_intervals(damping):
+    """With s = z w large the intervals are cut so that |s tau| <= 1 about their centres."""
+    modes = (Mode(40.0, damping),)
+    motion = MotionPlanner('damped_jerk', LIMITS, modes).plan(0.0, 2.0, ROS_EPOCH)
+    decay = modes[0].decay_rate
+    assert len(motion.sampler) >= decay * motion.duration / 2.0
+    # Both evaluators derive the k-th derivative through E^(k) = q^(k-1) - s E^(k-1), which
+    # amplifies rounding about s-fold per order: at s = 226 /s both drift ~1e-10 from a direct
+    # convolution of the reference's acceleration (checked by hand), far inside the limits'
+    # tolerance of 1e-6.
+    assert_sampler_agrees(motion, off_event_times(motion, 2000), relative=1e-9)
+
+
+def test_replanned_motions_sample_exactly():
+    planner = MotionPlanner.from_method('damped_jerk+zv', LIMITS, MODES)
+    motion = planner.plan(0.0, 1.5, ROS_EPOCH)
+    for instant, goal in ((0.3, -0.5), (0.55, 0.8), (0.6, 0.8)):
+        motion = motion.replanned(ROS_EPOCH + instant, goal)
+        times = off_event_times(motion)
+        assert_sampler_agrees(motion, times[times >= motion.valid_from])
+
+
+def test_delayed_sampler_equals_a_fresh_one():
+    motion = MotionPlanner.from_method('ruckig+zvd', LIMITS, MODES).plan(0.2, 1.1, 0.0)
+    motion.sampler  # built before the delay: the delayed motion shifts it
+    delayed = motion.delayed(0.25)
+    fresh = MotionSampler.of(delayed)
+    assert delayed.sampler is not fresh
+    for time in off_event_times(delayed):
+        np.testing.assert_allclose(delayed.state_at(time), fresh.state(time), rtol=0,
+                                   atol=1e-12 * LIMITS.max_jerk)
+
+
+def test_a_wrong_remainder_term_is_caught(monkeypatch):
+    """The agreement check is sensitive: the undamped phi on a damped motion must fail it."""
+    motion = MotionPlanner('damped_jerk', LIMITS, (Mode(5.0, 0.2),)).plan(0.0, 1.0, 0.0)
+    monkeypatch.setattr(sampler_module, 'phi_3_to_6', lambda x: phi_3_to_6(0.0))
+    with pytest.raises(AssertionError):
+        assert_sampler_agrees(motion, off_event_times(motion))

@@ -1,0 +1,120 @@
+"""
+Exact single-instant evaluation of a shaped motion, for streaming setpoints.
+
+Between two consecutive event times of a ShapedMotion (where a derivative may jump) the output
+of the chain is analytic: P(tau) + C e^{-s tau}, s the smoothing decay, P of degree <= DEGREE
+(DEGREE + 1 when s = 0: the box integrates the reference once). Expanded about a point c of the
+interval (tau = t - c, n! the factorial):
+
+    y(t) = sum_{n <= 5} y^(n)(c) tau^n / n!  +  y^(6)(c) tau^6 phi_6(-s tau),
+    phi_k(x) = sum_{i >= 0} x^i / (i + k)!,         phi_k(x) = 1 / k! + x phi_{k+1}(x),
+
+exactly, in both cases (phi_6(0) = 1/6!). The k-th derivative of tau^6 phi_6(-s tau) is
+tau^(6-k) phi_(6-k)(-s tau). Intervals are cut so that |s tau| <= 1 about their midpoint, where
+the series truncated after PHI_TERMS terms is exact to rounding; the Taylor data y^(n)(c) come
+from the chain's own exact evaluator (ShapedMotion.evaluate), once per motion. One sample then
+costs a bisection and a few dozen floating-point operations in plain Python (no numpy call),
+which is what a node streaming at 1 kHz needs.
+"""
+from __future__ import annotations
+
+from bisect import bisect_right
+import math
+from typing import List, Tuple, TYPE_CHECKING
+
+import numpy as np
+
+from .smoothing import MAX_ORDERS
+
+if TYPE_CHECKING:
+    from .shaped_motion import ShapedMotion
+
+PHI_TERMS = 16
+"""Terms of the phi_6 series: the first omitted one is below 2e-20 for |x| <= 1."""
+
+_PHI_WEIGHTS = tuple(1.0 / math.factorial(i + 6) for i in reversed(range(PHI_TERMS)))
+_MAX_DECAY_SPAN = 2.0  # s x interval width: |s tau| <= 1 about the midpoint
+
+Sample = Tuple[float, float, float, float]
+"""(position, velocity, acceleration, jerk)."""
+
+
+def phi_3_to_6(x: float) -> Tuple[float, float, float, float]:
+    """Return phi_3(x) .. phi_6(x) for |x| <= 1 (series + the exact recurrence)."""
+    phi6 = 0.0
+    for weight in _PHI_WEIGHTS:
+        phi6 = phi6 * x + weight
+    phi5 = 1.0 / 120.0 + x * phi6
+    phi4 = 1.0 / 24.0 + x * phi5
+    return 1.0 / 6.0 + x * phi4, phi4, phi5, phi6
+
+
+class MotionSampler:
+    """
+    Position, velocity, acceleration and jerk of one ShapedMotion at one instant, exact.
+
+    `MotionSampler.of(motion)` builds it (a few hundred microseconds); `state(t)` then takes a
+    few microseconds. It agrees with ShapedMotion.evaluate to rounding, is right-continuous at
+    event times, rests at the start position before the first event and at the goal from
+    `end_time` on.
+    """
+
+    def __init__(self, starts: List[float], rows: List[Tuple[float, ...]], decay: float,
+                 end_time: float, start_sample: Sample, end_sample: Sample) -> None:
+        self._starts = starts  # interval starts (s), increasing
+        self._rows = rows  # centre c, y(c), y'(c), y''(c)/2!, ..., y^(5)(c)/5!, y^(6)(c)
+        self.decay = decay
+        self.end_time = end_time
+        self.start_sample = start_sample
+        self.end_sample = end_sample
+
+    @classmethod
+    def of(cls, motion: 'ShapedMotion') -> 'MotionSampler':
+        """Tabulate `motion`'s Taylor data on every interval between its event times."""
+        decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
+        events = motion.event_times()
+        widths = np.diff(events)
+        cuts = np.maximum(1, np.ceil(decay * widths / _MAX_DECAY_SPAN)).astype(int)
+        within = np.arange(cuts.sum()) - np.repeat(np.cumsum(cuts) - cuts, cuts)
+        starts = events[:-1].repeat(cuts) + widths.repeat(cuts) * within / cuts.repeat(cuts)
+        centers = 0.5 * (starts + np.append(starts[1:], events[-1]))
+        scale = np.array([1.0 / math.factorial(n) for n in range(MAX_ORDERS - 1)] + [1.0])
+        taylor = motion.evaluate(centers, MAX_ORDERS) * scale[:, None]
+        rows = [tuple(row) for row in np.vstack([centers, taylor]).T.tolist()]
+        return cls(starts.tolist(), rows, decay, float(motion.end_time),
+                   (float(motion.start_position), 0.0, 0.0, 0.0),
+                   (float(motion.goal), 0.0, 0.0, 0.0))
+
+    def delayed(self, delay: float) -> 'MotionSampler':
+        """Return the sampler of the same motion started `delay` s later."""
+        rows = [(row[0] + delay, *row[1:]) for row in self._rows]
+        return MotionSampler([start + delay for start in self._starts], rows, self.decay,
+                             self.end_time + delay, self.start_sample, self.end_sample)
+
+    def __len__(self) -> int:
+        """Return the number of intervals."""
+        return len(self._rows)
+
+    def state(self, time: float) -> Sample:
+        """Return (position, velocity, acceleration, jerk) at `time` (s)."""
+        if time >= self.end_time:
+            return self.end_sample
+        index = bisect_right(self._starts, time) - 1
+        if index < 0:
+            return self.start_sample
+        c, a0, a1, a2, a3, a4, a5, b = self._rows[index]
+        tau = time - c
+        if self.decay:
+            phi3, phi4, phi5, phi6 = phi_3_to_6(-self.decay * tau)
+        else:
+            phi3, phi4, phi5, phi6 = 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0, 1.0 / 720.0
+        t2 = tau * tau
+        t3 = t2 * tau
+        position = (a0 + tau * (a1 + tau * (a2 + tau * (a3 + tau * (a4 + tau * a5))))
+                    + b * t3 * t3 * phi6)
+        velocity = (a1 + tau * (2.0 * a2 + tau * (3.0 * a3 + tau * (4.0 * a4 + tau * 5.0 * a5)))
+                    + b * t2 * t3 * phi5)
+        acceleration = (2.0 * a2 + tau * (6.0 * a3 + tau * (12.0 * a4 + tau * 20.0 * a5))
+                        + b * t2 * t2 * phi4)
+        jerk = 6.0 * a3 + tau * (24.0 * a4 + tau * 60.0 * a5) + b * t3 * phi3
+        return position, velocity, acceleration, jerk
