@@ -104,10 +104,15 @@ def check_motion(motion, profile, limits, start, goal, start_time):
         if goal != start:
             assert motion.peaks()[2] == math.inf
     else:
-        assert np.max(np.abs(states[3])) <= limits.max_jerk * scale
-        # ... and no acceleration jump hides at an event (evaluate's jerk is one-sided there)
         events = motion.event_times()
         events = events[(events >= motion.start_time) & (events <= motion.end_time)]
+        # The jerk AT an event is not defined (it jumps there; two events that coincide in
+        # exact arithmetic may lie an ulp apart, with a spurious sliver between them): its
+        # one-sided limits are what must hold, so the exact event instants are left out.
+        one_sided = np.ones(states.shape[1], dtype=bool)
+        one_sided[DENSE_GRID:DENSE_GRID + len(events)] = False
+        assert np.max(np.abs(states[3, one_sided])) <= limits.max_jerk * scale
+        # ... and no acceleration jump hides at an event (evaluate's jerk is one-sided there)
         offset = np.maximum(1e-9, 8 * np.spacing(np.abs(events)))
         jumps = np.abs(motion.evaluate(events + offset)[2] - motion.evaluate(events - offset)[2])
         allowed = (2 * (events + offset - (events - offset)) * limits.max_jerk * scale

@@ -1,4 +1,6 @@
-"""Tests of ShapedMotion's own operations: time shift and evaluation equivalences."""
+"""Tests of ShapedMotion's own operations: time shift, evaluation equivalences, peaks."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -49,3 +51,28 @@ def test_replanning_a_motion_at_rest_to_its_own_goal():
     again = motion.replanned(motion.end_time + 0.05, motion.goal)
     assert not again.limit_violations(motion.end_time + 0.05)
     assert again.evaluate([again.end_time + 1.0])[0, 0] == motion.goal
+
+
+@pytest.mark.parametrize('method', ['jerk_limited', 'damped_jerk', 'damped_jerk+zv',
+                                    'jerk_limited+zvd', 'damped_jerk+ei'])
+@pytest.mark.parametrize('goal', [1.1, 0.21, 0.2001])  # full plateau, short, very short
+def test_step_jerk_peak_is_the_peak_of_a_dense_sample(method, goal):
+    """The closed-form peak (kernels summed at interval ends) against brute-force sampling."""
+    modes = (Mode(5.0, 0.05), Mode(17.0, 0.02))
+    motion = MotionPlanner.from_method(method, LIMITS, modes).plan(0.2, goal, 0.0)
+    peak = motion.smoothed_step_jerk_peak()
+    dense = motion.evaluate(np.linspace(motion.start_time, motion.end_time, 40001))[3]
+    sampled = np.max(np.abs(dense))
+    assert sampled <= peak * (1 + 1e-12)
+    assert sampled >= peak * (1 - 1e-4)  # the grid misses the peak instant by < 1e-4 s
+    assert peak == pytest.approx(motion.peaks()[2], rel=1e-6)
+
+
+def test_step_jerk_peak_refuses_other_references():
+    unsmoothed = MotionPlanner.from_method('ruckig+zvd', LIMITS, MODES).plan(0.0, 1.0)
+    with pytest.raises(ValueError, match='piecewise constant acceleration'):
+        unsmoothed.smoothed_step_jerk_peak()
+    smoothed = MotionPlanner('damped_jerk', LIMITS, MODES[:1]).plan(0.0, 1.0)
+    jerky = replace(smoothed, reference=MotionPlanner('quintic', LIMITS).plan(0.0, 1.0).reference)
+    with pytest.raises(ValueError, match='piecewise constant acceleration'):
+        jerky.smoothed_step_jerk_peak()

@@ -176,15 +176,15 @@ class MotionPlanner:
         """
         Return the motion at `acceleration`, or (if `lower`) at the largest lower one that fits.
 
-        A lower acceleration fits when the exact peak jerk of its motion holds the limit (phases
-        overlap on short moves).
+        A lower acceleration fits when the exact peak jerk of its motion (closed form on the
+        trapezoidal reference) holds the limit (phases overlap on short moves).
         """
         limit = self.limits.max_jerk * (1.0 + LIMIT_TOLERANCE)
         rejected = None
         for _ in range(40):
             motion = self._motion(self._reference_planner(acceleration), smoothing, start, goal,
                                   start_time)
-            jerk = motion.peaks()[2]
+            jerk = motion.smoothed_step_jerk_peak()
             if jerk <= limit:
                 break
             if not lower or not math.isfinite(jerk):
@@ -199,7 +199,7 @@ class MotionPlanner:
             middle = 0.5 * (low + high)
             candidate = self._motion(self._reference_planner(middle), smoothing, start, goal,
                                      start_time)
-            if candidate.peaks()[2] <= limit:
+            if candidate.smoothed_step_jerk_peak() <= limit:
                 low, motion = middle, candidate
             else:
                 high = middle

@@ -12,15 +12,15 @@ interval (tau = t - c, n! the factorial):
 exactly, in both cases (phi_6(0) = 1/6!). The k-th derivative of tau^6 phi_6(-s tau) is
 tau^(6-k) phi_(6-k)(-s tau). Intervals are cut so that |s tau| <= 1 about their midpoint, where
 the series truncated after PHI_TERMS terms is exact to rounding; the Taylor data y^(n)(c) come
-from the chain's own exact evaluator (ShapedMotion.evaluate), once per motion. One sample then
-costs a bisection and a few dozen floating-point operations in plain Python (no numpy call),
-which is what a node streaming at 1 kHz needs.
+from the chain's own exact evaluator (ShapedMotion.evaluate), once per interval, on its first
+sample. A sample then costs a bisection and a few dozen floating-point operations in plain
+Python (no numpy call), which is what a node streaming at 1 kHz needs.
 """
 from __future__ import annotations
 
 from bisect import bisect_right
 import math
-from typing import List, Tuple, TYPE_CHECKING
+from typing import List, Optional, Tuple, TYPE_CHECKING
 
 import numpy as np
 
@@ -38,6 +38,11 @@ _MAX_DECAY_SPAN = 2.0  # s x interval width: |s tau| <= 1 about the midpoint
 Sample = Tuple[float, float, float, float]
 """(position, velocity, acceleration, jerk)."""
 
+Row = Tuple[float, float, float, float, float, float, float]
+"""Taylor data about an interval's centre c: y(c), y'(c), y''(c)/2!, ..., y^(5)(c)/5!, y^(6)(c)."""
+
+_SCALE = np.array([1.0 / math.factorial(n) for n in range(MAX_ORDERS - 1)] + [1.0])
+
 
 def phi_3_to_6(x: float) -> Tuple[float, float, float, float]:
     """Return phi_3(x) .. phi_6(x) for |x| <= 1 (series + the exact recurrence)."""
@@ -53,24 +58,30 @@ class MotionSampler:
     """
     Position, velocity, acceleration and jerk of one ShapedMotion at one instant, exact.
 
-    `MotionSampler.of(motion)` builds it (a few hundred microseconds); `state(t)` then takes a
-    few microseconds. It agrees with ShapedMotion.evaluate to rounding, is right-continuous at
-    event times, rests at the start position before the first event and at the goal from
-    `end_time` on.
+    `MotionSampler.of(motion)` lays out the intervals (tens of microseconds); the Taylor data
+    of an interval are computed on its first sample (one exact evaluation, tens of
+    microseconds) and kept, so planning stays cheap and a sample takes a few microseconds.
+    It agrees with ShapedMotion.evaluate to rounding, is right-continuous at event times,
+    rests at the start position before the first event and at the goal from `end_time` on.
     """
 
-    def __init__(self, starts: List[float], rows: List[Tuple[float, ...]], decay: float,
-                 end_time: float, start_sample: Sample, end_sample: Sample) -> None:
-        self._starts = starts  # interval starts (s), increasing
-        self._rows = rows  # centre c, y(c), y'(c), y''(c)/2!, ..., y^(5)(c)/5!, y^(6)(c)
-        self.decay = decay
-        self.end_time = end_time
-        self.start_sample = start_sample
-        self.end_sample = end_sample
+    def __init__(self, motion: 'ShapedMotion', starts: List[float], centers: List[float],
+                 delay: float = 0.0, rows: Optional[List[Optional[Row]]] = None) -> None:
+        self._motion = motion
+        self._starts = starts  # interval starts (s), increasing, `delay` included
+        self._centers = centers  # expansion points (s) on `motion`'s own time axis
+        self._delay = delay
+        self._shifted = [center + delay for center in centers]
+        # Taylor data about each centre (shared by delayed copies: a shift does not change them)
+        self._rows = rows if rows is not None else [None] * len(centers)
+        self.decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
+        self.end_time = float(motion.end_time) + delay
+        self.start_sample: Sample = (float(motion.start_position), 0.0, 0.0, 0.0)
+        self.end_sample: Sample = (float(motion.goal), 0.0, 0.0, 0.0)
 
     @classmethod
     def of(cls, motion: 'ShapedMotion') -> 'MotionSampler':
-        """Tabulate `motion`'s Taylor data on every interval between its event times."""
+        """Lay out `motion`'s intervals: its event times, cut so that |s tau| <= 1."""
         decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
         events = motion.event_times()
         widths = np.diff(events)
@@ -78,22 +89,23 @@ class MotionSampler:
         within = np.arange(cuts.sum()) - np.repeat(np.cumsum(cuts) - cuts, cuts)
         starts = events[:-1].repeat(cuts) + widths.repeat(cuts) * within / cuts.repeat(cuts)
         centers = 0.5 * (starts + np.append(starts[1:], events[-1]))
-        scale = np.array([1.0 / math.factorial(n) for n in range(MAX_ORDERS - 1)] + [1.0])
-        taylor = motion.evaluate(centers, MAX_ORDERS) * scale[:, None]
-        rows = [tuple(row) for row in np.vstack([centers, taylor]).T.tolist()]
-        return cls(starts.tolist(), rows, decay, float(motion.end_time),
-                   (float(motion.start_position), 0.0, 0.0, 0.0),
-                   (float(motion.goal), 0.0, 0.0, 0.0))
+        return cls(motion, starts.tolist(), centers.tolist())
 
     def delayed(self, delay: float) -> 'MotionSampler':
         """Return the sampler of the same motion started `delay` s later."""
-        rows = [(row[0] + delay, *row[1:]) for row in self._rows]
-        return MotionSampler([start + delay for start in self._starts], rows, self.decay,
-                             self.end_time + delay, self.start_sample, self.end_sample)
+        return MotionSampler(self._motion, [start + delay for start in self._starts],
+                             self._centers, self._delay + delay, self._rows)
 
     def __len__(self) -> int:
         """Return the number of intervals."""
-        return len(self._rows)
+        return len(self._starts)
+
+    def _row(self, index: int) -> Row:
+        """Compute and keep the Taylor data of interval `index`."""
+        taylor = self._motion.evaluate([self._centers[index]], MAX_ORDERS)[:, 0] * _SCALE
+        row = tuple(taylor.tolist())
+        self._rows[index] = row
+        return row
 
     def state(self, time: float) -> Sample:
         """Return (position, velocity, acceleration, jerk) at `time` (s)."""
@@ -102,8 +114,8 @@ class MotionSampler:
         index = bisect_right(self._starts, time) - 1
         if index < 0:
             return self.start_sample
-        c, a0, a1, a2, a3, a4, a5, b = self._rows[index]
-        tau = time - c
+        a0, a1, a2, a3, a4, a5, b = self._rows[index] or self._row(index)
+        tau = time - self._shifted[index]
         if self.decay:
             phi3, phi4, phi5, phi6 = phi_3_to_6(-self.decay * tau)
         else:

@@ -180,6 +180,33 @@ class ShapedMotion:
         return (float(np.max(np.abs(states[1]))), float(np.max(np.abs(states[2]))), jerk,
                 (float(np.min(states[0])), float(np.max(states[0]))))
 
+    def smoothed_step_jerk_peak(self) -> float:
+        """
+        Return the exact peak |jerk| of a smoothed motion on a trapezoidal reference.
+
+        The reference's acceleration must be piecewise constant (steps da_k at its breaks b_k).
+        Then j(t) = sum_i A_i sum_k da_k h(t - t_i - b_k), h the smoothing kernel: between two
+        event times it is C e^{-s t}, monotone, so its peak is a limit at an interval end.
+        Raises ValueError for any other motion.
+        """
+        coefficients = self.reference.coefficients
+        if self.smoothing is None or np.any(coefficients[:, 3:] != 0.0):
+            raise ValueError('the step jerk peak needs a smoothing filter and a reference of '
+                             'piecewise constant acceleration')
+        steps = np.diff(np.concatenate([[0.0], 2.0 * coefficients[:, 2], [0.0]]))
+        starts = (self.reference.breaks[:, None] + self.shaper.times[None, :]).ravel()
+        weights = (steps[:, None] * self.shaper.amplitudes[None, :]).ravel()
+        events = self.event_times()
+        kernel = self.smoothing
+        middle = 0.5 * (events[:-1] + events[1:])[:, None] - starts[None, :]
+        active = (middle > 0.0) & (middle < kernel.length)  # which kernels act in interval k
+        peak = 0.0
+        for ends in (events[:-1], events[1:]):
+            lag = np.clip(ends[:, None] - starts[None, :], 0.0, kernel.length)
+            values = (active * np.exp(-kernel.decay * lag)) @ weights
+            peak = max(peak, float(np.max(np.abs(values), initial=0.0)))
+        return kernel.height * peak
+
     def limit_violations(self, since: float = -math.inf) -> Tuple[str, ...]:
         """Names of the limits the output breaks from `since` on (empty if none)."""
         velocity, acceleration, jerk, (low, high) = self.peaks(since)
