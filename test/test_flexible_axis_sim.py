@@ -601,27 +601,28 @@ def test_node_with_the_trajectory_generator(rclpy_context):
                                 and len(harness.deflection) > 50, 15.0)
         harness.goal_pub.publish(JointState(name=NAMES, position=goal))
         assert harness.wait_for(lambda: generator._goals_accepted == 1)
+        origin_ns = generator.time_origin_ns  # the generator's motion time 0
         end = max(m.end_time for m in generator.motions.values())
-        end_ns = int(end * NS) + 400 * MS
+        end_ns = origin_ns + int(end * NS) + 400 * MS
         assert harness.wait_for(lambda: stamps_ns(harness.deflection[-1:])[0] > end_ns, 30.0)
         motions_ = generator.motions
     finally:
         harness.close()
-    start = min(m.start_time for m in motions_.values())
+    start_ns = origin_ns + int(min(m.start_time for m in motions_.values()) * NS)
     # the setpoints from the last one before the goal on (at rest there: the plant is undeflected)
     stamps_all = stamps_ns(harness.setpoints)
-    first = max(int(np.searchsorted(stamps_all, int(start * NS))) - 1, 0)
+    first = max(int(np.searchsorted(stamps_all, start_ns)) - 1, 0)
     points = [Setpoint(int(stamp), np.array(m.points[0].positions),
                        np.array(m.points[0].velocities), np.array(m.points[0].accelerations))
               for stamp, m in zip(stamps_all[first:], harness.setpoints[first:])]
-    assert points[0].time_ns <= start * NS and np.all(points[0].velocities == 0.0)
+    assert points[0].time_ns <= start_ns and np.all(points[0].velocities == 0.0)
     # On a loaded machine the generator's timer skips periods: the setpoints it did send are
     # still simulated exactly, but then they sample the motion too coarsely to compare with it.
     regular = np.max(np.diff([p.time_ns for p in points])) < 10 * MS
     window = [m for m in harness.deflection
               if points[0].time_ns <= stamps_ns([m])[0] <= points[-1].time_ns]
     stamps = stamps_ns(window)
-    origin = points[0].time_ns / NS
+    origin = (points[0].time_ns - origin_ns) / NS  # generator motion time of the first point
     for joint, (name, axis) in enumerate(zip(NAMES, plant_axes())):
         simulated = np.array([m.position[joint] for m in window])
         expected = predicted_deflection(axis, points, joint, stamps)
@@ -629,9 +630,10 @@ def test_node_with_the_trajectory_generator(rclpy_context):
         np.testing.assert_allclose(simulated, expected, rtol=0, atol=EXACT)
         if not regular:
             continue
-        continuous = continuous_deflection(axis, motions_[name], stamps / NS - origin,
+        continuous = continuous_deflection(axis, motions_[name],
+                                           (stamps - points[0].time_ns) / NS,
                                            offset=origin, t_after=1.0)
-        # sampling at 500 Hz (and the generator's float-second sample instants) costs little
+        # sampling at 500 Hz costs little
         assert np.max(np.abs(simulated - continuous)) < 5e-3 * np.max(np.abs(continuous))
     if not regular:
         warnings.warn('the generator skipped periods (machine overloaded): the comparison with '

@@ -150,15 +150,15 @@ def check_continuous(stamps, positions, velocities, accelerations):
     """
     Assert the limits on every sample and bounded changes between consecutive stamps (ns).
 
-    The node samples its motions at float seconds (ns * 1e-9), and the core shifts those
-    times by each shaper delay: at today's epoch (~1.8e9 s) doubles are 0.24 us apart, so a
-    sample is the motion at an instant off by up to about that much (differently for each
-    shaper impulse). Every bound therefore allows, besides LIMIT_TOLERANCE, the next
-    derivative's limit times twice that resolution (at t = 0 it would be ~1e-16 s).
+    The node samples its motions on its local time axis (seconds since its start-up, which
+    came less than a minute before the first setpoint), where doubles are ~1e-14 s apart: a
+    sample is the motion at an instant off by at most that much. Every bound allows, besides
+    LIMIT_TOLERANCE, the next derivative's limit times twice that resolution (negligible; at
+    absolute clock seconds, ~1.8e9, it would be 0.48 us and matter).
     """
     scale = 1.0 + LIMIT_TOLERANCE
     assert np.all(np.diff(stamps) > 0), 'stamps do not increase'
-    resolution = 2.0 * float(np.spacing(stamps[-1] * 1e-9))
+    resolution = 2.0 * float(np.spacing((stamps[-1] - stamps[0]) * 1e-9 + 60.0))
     dt = np.diff(stamps) * 1e-9 + resolution
     for j, (name, limits) in enumerate(joint_limits().items()):
         checks = [

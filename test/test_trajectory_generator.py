@@ -27,7 +27,6 @@ from vibration_shaping_ros.nodes.parameters import ParameterError
 from vibration_shaping_ros.nodes.trajectory_generator import (
     make_executor,
     PLANNED_TRAJECTORY_QOS,
-    time_to_seconds,
     TrajectoryGenerator,
 )
 import yaml
@@ -62,10 +61,6 @@ def unique_namespace():
 def generator(context, params_file=CONFIG, namespace=None):
     return TrajectoryGenerator(context=context, namespace=namespace,
                                cli_args=['--ros-args', '--params-file', str(params_file)])
-
-
-def seconds(stamp):
-    return time_to_seconds(stamp)
 
 
 def duration_seconds(duration: Duration):
@@ -134,6 +129,10 @@ class Harness:
         assert self.wait_for(lambda: self.diagnostics), 'no diagnostics'
         status = self.diagnostics[-1].status[0]
         return status, {kv.key: kv.value for kv in status.values}
+
+    def last_stamp_time(self):
+        """Node motion time of the latest setpoint's stamp."""
+        return self.node.stamp_time(self.setpoints[-1].header.stamp)
 
     def close(self):
         self._stop.set()
@@ -340,10 +339,12 @@ def test_goal_rejections(harness):
     assert harness.wait_for(lambda: harness.last_status()[1]['last_goal_rejected'] == 'false')
 
 
-def _stream(setpoints, since=-math.inf):
+def _stream(harness, since=-math.inf, last=None):
+    """(t, positions, velocities, accelerations) of the received setpoints, node time t."""
     rows = []
-    for message in list(setpoints):
-        t = seconds(message.header.stamp)
+    messages = list(harness.setpoints)
+    for message in messages[-last:] if last else messages:
+        t = harness.node.stamp_time(message.header.stamp)
         if t < since:
             continue
         (point,) = message.points
@@ -370,9 +371,9 @@ def test_stream_samples_the_core_motion_at_the_stamps(harness):
     motions = harness.node.motions
     duration = max(m.end_time for m in motions.values()) - start
     assert harness.wait_for(
-        lambda: seconds(harness.setpoints[-1].header.stamp) > start + duration + 0.05,
+        lambda: harness.last_stamp_time() > start + duration + 0.05,
         timeout=duration + 10.0)
-    rows = _stream(harness.setpoints, since=start)
+    rows = _stream(harness, since=start)
     _check_stream_matches(rows, motions)
     stamps = np.array([row[0] for row in rows])
     assert np.all(np.diff(stamps) > 0.0)
@@ -386,7 +387,7 @@ def test_stream_samples_the_core_motion_at_the_stamps(harness):
     # idle: the last setpoint is held
     count = len(harness.setpoints)
     assert harness.wait_for(lambda: len(harness.setpoints) > count + 20)
-    assert _stream(harness.setpoints[-20:])[-1][1] == final[1]
+    assert _stream(harness, last=20)[-1][1] == final[1]
 
 
 def test_goal_from_rest_is_streamed_from_its_first_instant(harness):
@@ -396,9 +397,9 @@ def test_goal_from_rest_is_streamed_from_its_first_instant(harness):
     harness.send_and_wait(['elbow'], [1.2])
     motion = node.motions['elbow']
     assert motion.start_time >= start  # started when its plan was ready, not before
-    assert harness.wait_for(lambda: seconds(harness.setpoints[-1].header.stamp)
+    assert harness.wait_for(lambda: harness.last_stamp_time()
                             > motion.start_time + 0.05)
-    rows = [row for row in _stream(harness.setpoints, since=start) if row[1][2] != 0.0]
+    rows = [row for row in _stream(harness, since=start) if row[1][2] != 0.0]
     first_time, first_positions = rows[0][0], rows[0][1]
     # the first moving sample lies within the first moments of the motion: jerk-limited
     # growth from rest bounds the position by j t^3 / 6 (a generous 50 ms of it here)
@@ -419,9 +420,9 @@ def test_goal_replaced_mid_motion_is_continuous_and_within_limits(harness):
     replan_time = second.valid_from
     assert first.start_time < replan_time < first.end_time, 'the goal did not land mid-motion'
     assert harness.wait_for(
-        lambda: seconds(harness.setpoints[-1].header.stamp) > second.end_time + 0.05,
+        lambda: harness.last_stamp_time() > second.end_time + 0.05,
         timeout=second.end_time - harness.node._now() + 5.0)
-    rows = _stream(harness.setpoints, since=start)
+    rows = _stream(harness, since=start)
     limits = harness.node.config.joint('shoulder_lift').limits
     scale = 1.0 + 1e-6
     j = NAMES.index('shoulder_lift')
@@ -430,8 +431,8 @@ def test_goal_replaced_mid_motion_is_continuous_and_within_limits(harness):
         expected = motion.evaluate(np.array([t1]))[:3, 0]
         where = f'at t = start + {t1 - start:.4f} s (replan at {replan_time - start:.4f} s)'
         assert np.allclose((p1[j], v1[j], a1[j]), expected, rtol=0.0, atol=TIGHT), where
-        # The node evaluates at float seconds (ns * 1e-9), exact only to the spacing of
-        # doubles at today's epoch (~0.24 us): at a limit, |dv| / dt can exceed it by ~1e-5.
+        # t is the node's motion time (seconds since its start-up clock reading), exact to
+        # rounding: the differences obey the limits with the library's tolerance.
         dt = t1 - t0 + 2.0 * np.spacing(t1)
         assert abs(v1[j]) <= limits.max_velocity * scale, where
         assert abs(a1[j]) <= limits.max_acceleration * scale, where
@@ -457,7 +458,8 @@ def test_planned_trajectory_is_valid_for_a_joint_trajectory_controller(harness):
     assert harness.wait_for(lambda: late)
     plan = late[-1]
     assert list(plan.joint_names) == NAMES
-    assert seconds(plan.header.stamp) == goal_time  # the instant the goal was planned at
+    # stamped at the instant the goal was planned at
+    assert harness.node.stamp_time(plan.header.stamp) == goal_time
     times = np.array([duration_seconds(p.time_from_start) for p in plan.points])
     assert times[0] > 0.0 and np.all(np.diff(times) > 0.0)
     assert np.allclose(np.diff(times), 1.0 / 500.0, atol=2e-9)

@@ -795,7 +795,7 @@ def analyse_ros(bench: RosBench, raw: Dict[str, Any]) -> Dict[str, Any]:
     result['plans_received'] = len(plans)
     # Match each goal with its plan: the first plan received after the goal was published.
     plan_starts = np.array([plan['recv_mono'] for plan in plans], dtype=np.int64)
-    latencies, goal_transport, node_time, setpoint_transport, first_steps = [], [], [], [], []
+    latencies, to_ready, ready_to_stamp, setpoint_transport, first_steps = [], [], [], [], []
     plan_time, skipped = [], []
     offsets_by_goal: List[np.ndarray] = []
     errors: List[float] = []
@@ -813,8 +813,9 @@ def analyse_ros(bench: RosBench, raw: Dict[str, Any]) -> Dict[str, Any]:
                 setpoint_transport.append((wall[first] - stamp[first]) * 1e-9)
                 first_steps.append(float(np.max(np.abs(positions[first] - np.array(hold)))))
                 if plan is not None:
-                    goal_transport.append((plan['start_ns'] - goal['wall']) * 1e-9)
-                    node_time.append((stamp[first] - plan['start_ns']) * 1e-9)
+                    # the plan's stamp is the instant the node put the new motion in place
+                    to_ready.append((plan['start_ns'] - goal['wall']) * 1e-9)
+                    ready_to_stamp.append((stamp[first] - plan['start_ns']) * 1e-9)
                     plan_time.append((plan['recv_wall'] - plan['start_ns']) * 1e-9)
                     # How far into its plan the stream is at its first new setpoint: the
                     # part of the motion before that was never streamed.
@@ -830,9 +831,9 @@ def analyse_ros(bench: RosBench, raw: Dict[str, Any]) -> Dict[str, Any]:
                 errors.append(error)
     result['latency'] = stats(latencies)
     result['latency_breakdown'] = {
-        'goal_to_node_s': stats(goal_transport),
-        'node_goal_to_first_stamp_s': stats(node_time),
-        'node_goal_to_plan_received_s': stats(plan_time),
+        'goal_to_plan_ready_s': stats(to_ready),
+        'plan_ready_to_first_stamp_s': stats(ready_to_stamp),
+        'plan_ready_to_plan_received_s': stats(plan_time),
         'skipped_share_of_motion': stats(skipped, unit=''),
         'setpoint_transport_s': stats(setpoint_transport),
         'first_step_max_rad': float(max(first_steps)) if first_steps else None,
@@ -1010,11 +1011,12 @@ def _format_ros(ros: Dict[str, Any]) -> List[str]:
                f'{ros["goals_sent"]} goals, {ros["plans_received"]} plans received)']
     out.append(_stat_line('goal -> first new setpoint (from rest)', ros['latency']))
     breakdown = ros['latency_breakdown']
-    out.append(_stat_line('  goal publish -> node callback', breakdown['goal_to_node_s']))
-    out.append(_stat_line('  node callback -> first new stamp',
-                          breakdown['node_goal_to_first_stamp_s']))
-    out.append(_stat_line('    of which node callback -> plan received',
-                          breakdown['node_goal_to_plan_received_s']))
+    out.append(_stat_line('  goal publish -> plan in place (transport, plan)',
+                          breakdown['goal_to_plan_ready_s']))
+    out.append(_stat_line('  plan in place -> first new stamp',
+                          breakdown['plan_ready_to_first_stamp_s']))
+    out.append(_stat_line('  plan in place -> ~/planned_trajectory received',
+                          breakdown['plan_ready_to_plan_received_s']))
     out.append(_stat_line('  setpoint stamp -> received', breakdown['setpoint_transport_s']))
     skipped = breakdown['skipped_share_of_motion']
     if skipped.get('n'):

@@ -26,6 +26,10 @@ stream samples the previous motion, which the replanned one continues exactly. A
 ready too late (the stream already sampled its instant) is dropped and its goals are planned
 again with a longer look-ahead. The planner rests between batches (PLANNING_REST) so that a
 storm of goals cannot starve the stream of the interpreter.
+
+Time: the motions are planned on a local axis, seconds since the clock reading at start-up
+(`time_origin_ns`; `stamp_time` converts a stamp), so that every instant is resolved to far
+below a nanosecond. Published stamps are the clock's own readings.
 """
 from __future__ import annotations
 
@@ -86,11 +90,6 @@ PLANNED_TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIA
 
 class GoalRejected(ValueError):
     """A goal the node refuses; the message says why."""
-
-
-def time_to_seconds(stamp: Time) -> float:
-    """Convert a builtin_interfaces Time to float seconds, as the node reads its clock."""
-    return (stamp.sec * 1_000_000_000 + stamp.nanosec) * 1e-9
 
 
 def seconds_to_duration(seconds: float) -> Duration:
@@ -168,6 +167,10 @@ class TrajectoryGenerator(Node):
         # Shared by the executor (goals, ticks, diagnostics) and the planner thread.
         self._lock = threading.Lock()
         self._goal_ready = threading.Condition(self._lock)
+        # Motions live on a local time axis: seconds since this clock reading (integer ns).
+        # Near zero a double resolves far below a nanosecond, where absolute clock seconds
+        # (~1.8e9) are only 0.24 us apart: limit checks and samples stay exact to rounding.
+        self._time_origin_ns: int = self.get_clock().now().nanoseconds
         now = self._now()
         # Per joint, the motions by valid_from: the first is in effect, each later one takes
         # over at its valid_from (a replan waiting for its instant). The tick drops the past.
@@ -228,8 +231,21 @@ class TrajectoryGenerator(Node):
 
     # ---- time and state ---------------------------------------------------------------------
 
+    @property
+    def time_origin_ns(self) -> int:
+        """Clock reading (ns) at which the node's motion time axis is 0."""
+        return self._time_origin_ns
+
+    def time_of(self, nanoseconds: int) -> float:
+        """Return the motion time (s) of a clock reading (ns): exact difference, one rounding."""
+        return (nanoseconds - self._time_origin_ns) * 1e-9
+
+    def stamp_time(self, stamp: Time) -> float:
+        """Return the motion time (s) of a header stamp."""
+        return self.time_of(stamp.sec * 1_000_000_000 + stamp.nanosec)
+
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.time_of(self.get_clock().now().nanoseconds)
 
     @property
     def config(self) -> GeneratorConfig:
@@ -356,7 +372,7 @@ class TrajectoryGenerator(Node):
         planned = {serial for name, (_, serial) in pending.items() if name in motions}
         with self._lock:
             stamp = self.get_clock().now()
-            ready = stamp.nanoseconds * 1e-9
+            ready = self.time_of(stamp.nanoseconds)
             elapsed = max(0.0, ready - start)
             late = any(name not in fresh and motion.valid_from <= self._last_sample
                        for name, motion in motions.items())
@@ -472,7 +488,7 @@ class TrajectoryGenerator(Node):
 
     def _on_tick(self) -> None:
         stamp = self.get_clock().now()
-        time = stamp.nanoseconds * 1e-9
+        time = self.time_of(stamp.nanoseconds)
         with self._lock:
             self._last_sample = max(self._last_sample, time)
             for schedule in self._schedules.values():
@@ -503,7 +519,7 @@ class TrajectoryGenerator(Node):
                 motions = {name: list(schedule) for name, schedule in self._schedules.items()}
         schedules = {name: entry if isinstance(entry, (list, tuple)) else [entry]
                      for name, entry in motions.items()}
-        start = stamp.nanoseconds * 1e-9
+        start = self.time_of(stamp.nanoseconds)
         period = 1.0 / self._config.rate_hz
         end = max(schedule[-1].end_time for schedule in schedules.values())
         count = max(1, math.ceil((end - start) / period - 1e-9))
