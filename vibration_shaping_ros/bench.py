@@ -1011,11 +1011,11 @@ def _format_ros(ros: Dict[str, Any]) -> List[str]:
                f'{ros["goals_sent"]} goals, {ros["plans_received"]} plans received)']
     out.append(_stat_line('goal -> first new setpoint (from rest)', ros['latency']))
     breakdown = ros['latency_breakdown']
-    out.append(_stat_line('  goal publish -> plan in place (transport, plan)',
+    out.append(_stat_line('  goal publish -> plan in place',
                           breakdown['goal_to_plan_ready_s']))
     out.append(_stat_line('  plan in place -> first new stamp',
                           breakdown['plan_ready_to_first_stamp_s']))
-    out.append(_stat_line('  plan in place -> ~/planned_trajectory received',
+    out.append(_stat_line('  plan in place -> planned_trajectory recv.',
                           breakdown['plan_ready_to_plan_received_s']))
     out.append(_stat_line('  setpoint stamp -> received', breakdown['setpoint_transport_s']))
     skipped = breakdown['skipped_share_of_motion']
