@@ -634,4 +634,5 @@ def test_damped_jerk_short_moves_near_fastest(distance, limits, mode):
     motion = methods.plan('damped_jerk', 0.0, distance, limits, [mode])
     assert _fits(motion, limits.max_jerk)
     best = min(_brute_force_damped_jerk(distance, limits, mode, max_periods=3))
-    assert best[0] * (1 - 1e-9) <= motion.duration <= best[0] * 1.0005
+    # (the brute force bisects the acceleration to 1e-7: it is that close to the fastest)
+    assert best[0] * (1 - 1e-6) <= motion.duration <= best[0] * 1.0005

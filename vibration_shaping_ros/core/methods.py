@@ -189,20 +189,34 @@ class MotionPlanner:
                 break
             if not lower or not math.isfinite(jerk):
                 return None
-            rejected = acceleration
+            rejected = acceleration, jerk - limit
             acceleration *= min(0.95, self.limits.max_jerk / jerk)
         else:
             return None
-        # The steps above undershoot the largest acceleration that fits: bisect back up.
-        low, high = acceleration, rejected
-        while high is not None and high - low > 1e-4 * high:
-            middle = 0.5 * (low + high)
+        if rejected is None:
+            return motion
+        # The steps above undershoot the largest acceleration that fits: close the bracket
+        # [fits, breaks the limit] on the excess jerk, by regula falsi with the Illinois
+        # modification (both ends move), to 1e-4 of the acceleration.
+        (low, low_excess), (high, high_excess) = (acceleration, jerk - limit), rejected
+        side = 0
+        while high - low > 1e-4 * high:
+            middle = (low * high_excess - high * low_excess) / (high_excess - low_excess)
+            inset = 0.01 * (high - low)  # strictly inside, so the bracket always shrinks
+            middle = min(max(middle, low + inset), high - inset)
             candidate = self._motion(self._reference_planner(middle), smoothing, start, goal,
                                      start_time)
-            if candidate.smoothed_step_jerk_peak() <= limit:
-                low, motion = middle, candidate
+            excess = candidate.smoothed_step_jerk_peak() - limit
+            if excess <= 0.0:
+                low, low_excess, motion = middle, excess, candidate
+                if side < 0:
+                    high_excess *= 0.5
+                side = -1
             else:
-                high = middle
+                high, high_excess = middle, excess
+                if side > 0:
+                    low_excess *= 0.5
+                side = 1
         return motion
 
 
