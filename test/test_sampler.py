@@ -122,3 +122,25 @@ def test_a_wrong_remainder_term_is_caught(monkeypatch):
     monkeypatch.setattr(sampler_module, 'phi_3_to_6', lambda x: phi_3_to_6(0.0))
     with pytest.raises(AssertionError):
         assert_sampler_agrees(motion, off_event_times(motion))
+
+
+def test_a_sampled_motion_is_freed_without_the_cyclic_collector():
+    """The sampler refers to its motion weakly: no reference cycle, memory freed at once."""
+    import gc
+    import weakref
+
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        motion = MotionPlanner.from_method('damped_jerk+zv', LIMITS, MODES).plan(0.2, 1.1)
+        motion.state_at(0.3)
+        delayed = motion.delayed(0.1)  # its sampler shares the rows of motion's
+        for time in (0.3, 0.6):
+            motion.state_at(time)
+            delayed.state_at(time)
+        refs = [weakref.ref(motion), weakref.ref(delayed)]
+        del motion, delayed
+        assert [ref() for ref in refs] == [None, None]
+    finally:
+        if enabled:
+            gc.enable()

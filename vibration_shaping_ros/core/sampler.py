@@ -21,6 +21,7 @@ from __future__ import annotations
 from bisect import bisect_right
 import math
 from typing import List, Optional, Tuple, TYPE_CHECKING
+import weakref
 
 import numpy as np
 
@@ -66,16 +67,16 @@ class MotionSampler:
     """
 
     def __init__(self, motion: 'ShapedMotion', starts: List[float], centers: List[float],
-                 delay: float = 0.0, rows: Optional[List[Optional[Row]]] = None) -> None:
-        self._motion = motion
-        self._starts = starts  # interval starts (s), increasing, `delay` included
-        self._centers = centers  # expansion points (s) on `motion`'s own time axis
-        self._delay = delay
-        self._shifted = [center + delay for center in centers]
-        # Taylor data about each centre (shared by delayed copies: a shift does not change them)
+                 rows: Optional[List[Optional[Row]]] = None) -> None:
+        # A weak reference: the motion keeps its sampler (ShapedMotion.sampler), and a strong
+        # one back would make every motion a reference cycle, freed only by the cyclic GC.
+        self._motion = weakref.ref(motion)
+        self._starts = starts  # interval starts (s), increasing
+        self._centers = centers  # expansion point of each interval (s)
+        # Taylor data about each centre, shared with delayed copies (a shift leaves them alone)
         self._rows = rows if rows is not None else [None] * len(centers)
         self.decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
-        self.end_time = float(motion.end_time) + delay
+        self.end_time = float(motion.end_time)
         self.start_sample: Sample = (float(motion.start_position), 0.0, 0.0, 0.0)
         self.end_sample: Sample = (float(motion.goal), 0.0, 0.0, 0.0)
 
@@ -91,10 +92,10 @@ class MotionSampler:
         centers = 0.5 * (starts + np.append(starts[1:], events[-1]))
         return cls(motion, starts.tolist(), centers.tolist())
 
-    def delayed(self, delay: float) -> 'MotionSampler':
-        """Return the sampler of the same motion started `delay` s later."""
-        return MotionSampler(self._motion, [start + delay for start in self._starts],
-                             self._centers, self._delay + delay, self._rows)
+    def delayed(self, motion: 'ShapedMotion', delay: float) -> 'MotionSampler':
+        """Return the sampler of `motion`, this sampler's motion started `delay` s later."""
+        return MotionSampler(motion, [start + delay for start in self._starts],
+                             [center + delay for center in self._centers], self._rows)
 
     def __len__(self) -> int:
         """Return the number of intervals."""
@@ -102,7 +103,10 @@ class MotionSampler:
 
     def _row(self, index: int) -> Row:
         """Compute and keep the Taylor data of interval `index`."""
-        taylor = self._motion.evaluate([self._centers[index]], MAX_ORDERS)[:, 0] * _SCALE
+        motion = self._motion()
+        if motion is None:
+            raise RuntimeError('the motion of this sampler no longer exists')
+        taylor = motion.evaluate([self._centers[index]], MAX_ORDERS)[:, 0] * _SCALE
         row = tuple(taylor.tolist())
         self._rows[index] = row
         return row
@@ -115,7 +119,7 @@ class MotionSampler:
         if index < 0:
             return self.start_sample
         a0, a1, a2, a3, a4, a5, b = self._rows[index] or self._row(index)
-        tau = time - self._shifted[index]
+        tau = time - self._centers[index]
         if self.decay:
             phi3, phi4, phi5, phi6 = phi_3_to_6(-self.decay * tau)
         else:

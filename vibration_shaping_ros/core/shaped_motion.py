@@ -232,7 +232,7 @@ class ShapedMotion:
         motion = replace(self, reference=reference, start_time=self.start_time + delay,
                          valid_from=self.valid_from + delay)
         if 'sampler' in self.__dict__:  # already built: shift it rather than rebuild it
-            motion.__dict__['sampler'] = self.sampler.delayed(delay)
+            motion.__dict__['sampler'] = self.sampler.delayed(motion, delay)
         return motion
 
     def replanned(self, time: float, goal: float) -> 'ShapedMotion':
