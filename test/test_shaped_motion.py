@@ -76,3 +76,57 @@ def test_step_jerk_peak_refuses_other_references():
     jerky = replace(smoothed, reference=MotionPlanner('quintic', LIMITS).plan(0.0, 1.0).reference)
     with pytest.raises(ValueError, match='piecewise constant acceleration'):
         jerky.smoothed_step_jerk_peak()
+
+
+@pytest.mark.parametrize('method', ['damped_jerk+zv', 'jerk_limited+zvd', 'ruckig+zvd',
+                                    'quintic+zv', 'trapezoid+ei'])
+def test_synchronized_motions_end_together_within_limits_and_keep_cancelling(method):
+    """Stretching slows the reference only: limits, goal and the cancelled modes are kept."""
+    from vibration_shaping_ros.core.flexible_axis import FlexibleAxis
+    from vibration_shaping_ros.core.metrics import limits_ok, residual_amplitude
+    from vibration_shaping_ros.core.shaped_motion import synchronized
+
+    modes = (Mode(5.0, 0.05), Mode(17.0, 0.02))
+    planner = MotionPlanner.from_method(method, LIMITS, modes)
+    moves = [(0.0, 1.5), (0.3, 0.4), (-0.2, -0.5), (1.0, 1.0)]
+    motions = [planner.plan(start, goal, 50.0) for start, goal in moves]
+    together = synchronized(motions)
+    slowest = max(motions, key=lambda m: m.end_time)
+    assert together[motions.index(slowest)] is slowest
+    axis = FlexibleAxis.from_modes(modes)
+    limits = replace(LIMITS, max_jerk=np.inf) if planner.profile == 'trapezoid' else LIMITS
+    for (start, goal), before, after in zip(moves, motions, together):
+        assert after.end_time == pytest.approx(slowest.end_time, abs=1e-9)
+        assert after.start_time == before.start_time == 50.0
+        rest = after.evaluate([49.0, 50.0, after.end_time, after.end_time + 1.0])
+        np.testing.assert_allclose(rest[0], [start, start, goal, goal], rtol=0, atol=1e-15)
+        assert rest[0, 2:].tolist() == [goal, goal]  # exactly at the goal from the end on
+        assert not after.limit_violations()
+        assert limits_ok(after, limits)
+        # slower, not faster: every peak is at most the original one
+        pairs = zip(after.peaks()[:3], before.peaks()[:3])
+        assert all(new <= old * (1 + 1e-9) + 1e-15 for new, old in pairs)
+        if method in ('damped_jerk+zv', 'ruckig+zvd', 'quintic+zv'):
+            # these chains cancel both modes exactly (to ~1e-13 here): they still do
+            assert residual_amplitude(axis, after) < 1e-10
+
+
+def test_stretch_refuses_replanned_motions_and_earlier_ends():
+    motion = MotionPlanner.from_method('ruckig+zvd', LIMITS, MODES).plan(0.0, 1.0)
+    with pytest.raises(ValueError, match='cannot end'):
+        motion.stretched(motion.end_time - 0.1)
+    assert motion.stretched(motion.end_time) is motion
+    with pytest.raises(ValueError, match='from rest'):
+        motion.replanned(0.3, 0.5).stretched(motion.end_time + 1.0)
+
+
+def test_time_scaled_reference_is_the_same_path_slower():
+    reference = MotionPlanner('ruckig', LIMITS).plan(0.2, 1.1, 3.0).reference
+    slow = reference.time_scaled(0.4)
+    times = np.linspace(3.0, reference.end_time, 57)
+    for order in range(4):
+        np.testing.assert_allclose(slow.evaluate(3.0 + (times - 3.0) / 0.4, order),
+                                   reference.evaluate(times, order) * 0.4 ** order,
+                                   rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match='time scaling'):
+        reference.time_scaled(0.0)

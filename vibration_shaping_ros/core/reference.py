@@ -143,6 +143,19 @@ class PiecewiseReference:
         """(position, velocity, acceleration) at `time`, right-continuous."""
         return tuple(float(self.evaluate(time, k)) for k in range(3))
 
+    def time_scaled(self, factor: float) -> 'PiecewiseReference':
+        """
+        Return q(t0 + factor (t - t0)), t0 the first break: the same path, `factor` x as fast.
+
+        Velocity, acceleration and jerk scale by factor, factor^2 and factor^3.
+        """
+        if not (math.isfinite(factor) and factor > 0.0):
+            raise ValueError(f'time scaling factor must be finite and > 0, got {factor!r}')
+        start = self.breaks[0]
+        return PiecewiseReference(start + (self.breaks - start) / factor,
+                                  self.coefficients * factor ** _POWERS, self.origin,
+                                  self.final)
+
     def truncated_before(self, time: float) -> 'PiecewiseReference':
         """
         Return the pieces up to `time`.

@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 import math
-from typing import Iterator, Optional, Tuple
+from typing import Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -49,6 +49,12 @@ class ReferencePlanner:
         degree = {'cubic': 3, 'quintic': 5}[self.family]
         limits = JointLimits(self.max_velocity, self.max_acceleration, self.max_jerk)
         return polynomial_reference(state, goal, limits, degree, start_time)
+
+    def time_scaled(self, factor: float) -> 'ReferencePlanner':
+        """Return the planner of references `factor` x as fast (limits x f, f^2, f^3)."""
+        return replace(self, max_velocity=self.max_velocity * factor,
+                       max_acceleration=self.max_acceleration * factor ** 2,
+                       max_jerk=self.max_jerk * factor ** 3)
 
     def gentler(self, output_jerk: float) -> Iterator['ReferencePlanner']:
         """
@@ -235,6 +241,28 @@ class ShapedMotion:
             motion.__dict__['sampler'] = self.sampler.delayed(motion, delay)
         return motion
 
+    def stretched(self, end_time: float) -> 'ShapedMotion':
+        """
+        Return this motion from rest slowed down to end at `end_time` (s), not before.
+
+        The reference is time-scaled about its start (its velocity, acceleration and jerk
+        scale by f, f^2, f^3 with f <= 1) and the filter chain is kept: the output still
+        holds every limit and cancels the same modes. The reference planner is scaled alike,
+        so a later replan keeps the slower pace. Raises ValueError for a replanned motion or
+        an `end_time` before the motion's end.
+        """
+        if self.valid_from > self.start_time:
+            raise ValueError('only a motion planned from rest can be stretched')
+        duration = self.reference.end_time - self.reference.start_time
+        target = end_time - self.span - self.reference.start_time
+        if not target >= duration * (1.0 - 1e-12):
+            raise ValueError(f'cannot end at {end_time!r}: the motion ends at {self.end_time!r}')
+        if target <= duration:
+            return self
+        factor = duration / target
+        return replace(self, reference=self.reference.time_scaled(factor),
+                       planner=self.planner.time_scaled(factor))
+
     def replanned(self, time: float, goal: float) -> 'ShapedMotion':
         """
         Return the same filter chain with a new goal from `time` (s) on; continuous output.
@@ -272,3 +300,9 @@ class ShapedMotion:
             if not candidate.limit_violations(since):
                 return candidate
         return None
+
+
+def synchronized(motions: Sequence[ShapedMotion]) -> List[ShapedMotion]:
+    """Stretch motions planned from rest to end together, with the slowest (see stretched)."""
+    end = max(motion.end_time for motion in motions)
+    return [motion.stretched(end) for motion in motions]
