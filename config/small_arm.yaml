@@ -58,6 +58,8 @@
     # (the simulated plant below is 2 to 4 % off this model)
     auto_tolerance: 0.0001
     auto_uncertainty: 0.05
+    # true: the joints of a goal from rest arrive together
+    synchronize_joints: false
 
 /**/flexible_axis_sim:
   ros__parameters:

@@ -243,6 +243,7 @@ BAD_SET = {
     'unknown shaper': ([Parameter('shaper', value='zz')], 'shaper'),
     'negative jerk': ([Parameter('joints.wrist.max_jerk', value=-5.0)], 'joints.wrist.max_jerk'),
     'read-only rate': ([Parameter('rate_hz', value=100.0)], 'read-only'),
+    'synchronize as a string': ([Parameter('synchronize_joints', value='yes')], 'type'),
 }
 
 
@@ -495,6 +496,29 @@ def test_parameter_change_waits_for_the_next_goal_from_rest(harness):
     harness.send_and_wait(['elbow'], [-0.5])  # from rest: the new parameters
     assert node.motions['elbow'].smoothing is None
     assert node.motions['elbow'].planner.family == 'ruckig'
+
+
+def test_synchronized_joints_arrive_together_and_the_stream_follows(harness):
+    node = harness.node
+    harness.send_and_wait(['elbow', 'wrist'], [0.4, -0.3])  # independent: different ends
+    independent = node.motions
+    assert abs(independent['elbow'].end_time - independent['wrist'].end_time) > 0.05
+    assert harness.wait_for(lambda: node._now() > max(m.end_time for m in
+                                                      independent.values()) + 0.05)
+    result = node.set_parameters([Parameter('synchronize_joints', value=True)])[0]
+    assert result.successful, result.reason
+    start = node._now()
+    harness.send_and_wait(['shoulder_pan', 'shoulder_lift', 'elbow', 'wrist'],
+                          [0.9, -0.4, -0.5, 0.6])
+    motions = node.motions
+    ends = [motion.end_time for motion in motions.values()]
+    assert max(ends) - min(ends) < 1e-9  # all four arrive together
+    assert all(motion.limit_violations() == () for motion in motions.values())
+    assert harness.wait_for(lambda: harness.last_stamp_time() > max(ends) + 0.05,
+                            timeout=max(ends) - node._now() + 10.0)
+    rows = _stream(harness, since=start)
+    _check_stream_matches(rows, motions)
+    assert rows[-1][1] == pytest.approx([0.9, -0.4, -0.5, 0.6], abs=TIGHT)
 
 
 def test_diagnostics_report_state(harness):

@@ -52,6 +52,7 @@ DEFAULT_PROFILE = 'damped_jerk'
 DEFAULT_SHAPER = 'none'
 DEFAULT_AUTO_TOLERANCE = 1e-4
 DEFAULT_AUTO_UNCERTAINTY = 0.0
+DEFAULT_SYNCHRONIZE_JOINTS = False
 
 _TYPE_NAMES = {
     Parameter.Type.DOUBLE: 'a double (write 1.0, not 1)',
@@ -89,6 +90,7 @@ class GeneratorConfig:
     shaper: str
     initial_positions: Tuple[float, ...]
     planners: Mapping[str, Any]  # joint name -> core MotionPlanner
+    synchronize_joints: bool = DEFAULT_SYNCHRONIZE_JOINTS
 
     @property
     def joint_names(self) -> Tuple[str, ...]:
@@ -106,8 +108,9 @@ class GeneratorConfig:
         """One line for logs and diagnostics."""
         planners = '; '.join(f'{name}: {_describe(planner)}'
                              for name, planner in self.planners.items())
-        return (f'profile={self.profile} shaper={self.shaper} rate_hz={self.rate_hz:g} '
-                f'[{planners}]')
+        synchronized = ' synchronize_joints=true' if self.synchronize_joints else ''
+        return (f'profile={self.profile} shaper={self.shaper} rate_hz={self.rate_hz:g}'
+                f'{synchronized} [{planners}]')
 
 
 def _describe(planner: Any) -> str:
@@ -207,6 +210,11 @@ def declare_generator_parameters(node: Node) -> List[str]:
         Parameter.Type.DOUBLE, 'Relative frequency uncertainty of the modes that profile auto '
         'is robust to (0.1: the plant is anywhere within +-10 % of the model)', '[0, 0.5)'),
         default=DEFAULT_AUTO_UNCERTAINTY)
+    _declare(node, 'synchronize_joints', Parameter.Type.BOOL, _descriptor(
+        Parameter.Type.BOOL, 'Make the joints of a goal that all start from rest arrive '
+        'together: the faster ones are slowed by time-scaling their reference (a joint '
+        'already moving is replanned on its own)', 'true or false'),
+        default=DEFAULT_SYNCHRONIZE_JOINTS)
     _declare(node, 'initial_positions', Parameter.Type.DOUBLE_ARRAY, _descriptor(
         Parameter.Type.DOUBLE_ARRAY, 'Positions held at start-up, parallel to joint_names '
         '(default: zeros)', 'one per joint, inside the position bounds; read-only',
@@ -248,7 +256,7 @@ def generator_parameter_names(names: Sequence[str]) -> List[str]:
     """Return every parameter name of the trajectory generator."""
     return (['joint_names'] + joint_parameter_names(names)
             + ['rate_hz', 'profile', 'shaper', 'initial_positions', 'auto_tolerance',
-               'auto_uncertainty'])
+               'auto_uncertainty', 'synchronize_joints'])
 
 
 def _check_joint_names(names: Sequence[str]) -> None:
@@ -382,8 +390,13 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
                 parameter = f'joints.{joint.name}'
             raise ParameterError(parameter, f'joint {joint.name!r} with profile {profile!r} '
                                             f'and shaper {shaper!r}: {text}') from None
+    synchronize = values.get('synchronize_joints')
+    synchronize = DEFAULT_SYNCHRONIZE_JOINTS if synchronize is None else synchronize
+    if not isinstance(synchronize, bool):
+        raise ParameterError('synchronize_joints', f'must be true or false, got {synchronize!r}')
     return GeneratorConfig(joints=joints, rate_hz=float(rate_hz), profile=profile,
-                           shaper=shaper, initial_positions=tuple(initial), planners=planners)
+                           shaper=shaper, initial_positions=tuple(initial), planners=planners,
+                           synchronize_joints=synchronize)
 
 
 def generator_config_from_node(node: Node) -> GeneratorConfig:

@@ -13,7 +13,8 @@ Topics (names relative to the node's namespace):
                        DIAGNOSTICS_MIN_INTERVAL after goals
 
 Each joint has its own core ShapedMotion. A goal for a joint at rest is planned with the
-current parameters and starts when its plan is ready; a goal for a moving joint replans that
+current parameters and starts when its plan is ready (with synchronize_joints, the joints of
+a batch planned from rest are stretched to end together); a goal for a moving joint replans that
 motion (same filter chain, so the stream stays continuous and the cancelled modes stay
 cancelled) from the instant the new plan takes over; new parameters therefore apply to a
 joint's next goal from rest.
@@ -55,6 +56,7 @@ from rclpy.time import Time as RosTime
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from vibration_shaping_ros.core.shaped_motion import synchronized
 from vibration_shaping_ros.nodes.parameters import (
     declare_generator_parameters,
     generator_config_from_node,
@@ -432,7 +434,8 @@ class TrajectoryGenerator(Node):
         Plan the joints of `goal`: new motions, joints planned from rest, failed replans.
 
         A joint at rest at `now` is planned from rest at `now` (the caller delays it to the
-        instant its plan is ready); a moving one is replanned from `replan_at`. A failed plan
+        instant its plan is ready; with synchronize_joints, the joints planned from rest end
+        together); a moving one is replanned from `replan_at`. A failed plan
         from rest rejects the goal (GoalRejected); a failed replan (joint -> why) is left to a
         later batch: in exact arithmetic the core always finds one, at the latest from rest,
         but far from t = 0 its limit checks can fail by rounding. The caller commits the
@@ -459,6 +462,9 @@ class TrajectoryGenerator(Node):
                 continue
             if self._motion_generation[name] != self._generation:
                 stale.append(name)
+        if config.synchronize_joints and len(fresh) > 1:
+            # from rest together: they all end with the slowest (and start together later)
+            motions.update(zip(fresh, synchronized([motions[name] for name in fresh])))
         self._motion_generation.update({name: self._generation for name in fresh})
         if stale and self._reported_stale != self._generation:
             self._reported_stale = self._generation
