@@ -164,6 +164,21 @@ def test_jerk_bounded_methods_hold_their_guarantees(case):
         check_motion(motion, profile, limits, start, goal, start_time)
 
 
+@_settings(40)
+@given(cases(shapers=('none', 'zv', 'zvd', 'ei')), st.floats(0.0, 1.0))
+def test_synchronized_motions_hold_their_guarantees(case, stretch):
+    """A motion stretched to end later (as synchronize_joints does) keeps every guarantee."""
+    profile, shaper, modes, limits, start, goal, start_time = case
+    method = profile if shaper == 'none' else f'{profile}+{shaper}'
+    motion = plan_or_explain(method, start, goal, limits, modes, start_time)
+    if motion is None:
+        return
+    end = motion.end_time + stretch * (motion.end_time - motion.start_time + 1.0)
+    stretched = motion.stretched(end)
+    assert stretched.end_time == pytest.approx(end, rel=1e-12, abs=1e-9)
+    check_motion(stretched, profile, limits, start, goal, start_time)
+
+
 @pytest.mark.parametrize('method', list(PROFILES) + ['ruckig+zvd', 'damped_jerk+zv',
                                                      'trapezoid+ei', 'cubic+mzv'])
 @pytest.mark.parametrize('start, goal, limits', [

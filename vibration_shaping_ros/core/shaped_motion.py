@@ -253,11 +253,11 @@ class ShapedMotion:
         """
         if self.valid_from > self.start_time:
             raise ValueError('only a motion planned from rest can be stretched')
+        if not end_time >= self.end_time - 4.0 * float(np.spacing(abs(self.end_time))):
+            raise ValueError(f'cannot end at {end_time!r}: the motion ends at {self.end_time!r}')
         duration = self.reference.end_time - self.reference.start_time
         target = end_time - self.span - self.reference.start_time
-        if not target >= duration * (1.0 - 1e-12):
-            raise ValueError(f'cannot end at {end_time!r}: the motion ends at {self.end_time!r}')
-        if target <= duration:
+        if end_time <= self.end_time or target <= duration:
             return self
         factor = duration / target
         return replace(self, reference=self.reference.time_scaled(factor),
