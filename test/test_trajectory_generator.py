@@ -26,6 +26,8 @@ from trajectory_msgs.msg import JointTrajectory
 from vibration_shaping_ros.nodes.parameters import ParameterError
 from vibration_shaping_ros.nodes.trajectory_generator import (
     make_executor,
+    PLANNED_CHUNK,
+    PLANNED_MAX_DEFER,
     PLANNED_TRAJECTORY_QOS,
     TrajectoryGenerator,
 )
@@ -519,6 +521,33 @@ def test_synchronized_joints_arrive_together_and_the_stream_follows(harness):
     rows = _stream(harness, since=start)
     _check_stream_matches(rows, motions)
     assert rows[-1][1] == pytest.approx([0.9, -0.4, -0.5, 0.6], abs=TIGHT)
+
+
+def test_planned_trajectory_build_yields_to_a_waiting_goal(harness):
+    """A goal that arrives during a ~/planned_trajectory build interrupts it (not forever)."""
+    node = harness.node
+    harness.send_and_wait(['shoulder_pan', 'elbow'], [0.9, -0.8])
+    stamp = node.get_clock().now()
+    calls = []
+
+    def interrupt_second_look():
+        calls.append(1)
+        return len(calls) == 2
+
+    assert node.planned_trajectory(stamp, interrupt=lambda: True) is None
+    assert node.planned_trajectory(stamp, interrupt=interrupt_second_look) is None
+    whole = node.planned_trajectory(stamp, interrupt=lambda: False)
+    assert whole is not None and len(whole.points) > 2 * PLANNED_CHUNK
+    assert len(whole.points) == len(node.planned_trajectory(stamp).points)
+    # the node's criterion: interrupt for a waiting goal unless the plan waited too long
+    assert not node._planned_interrupted()  # no goal waiting
+    with node._lock:
+        saved = node._planned_wanted
+        node._planned_wanted = time.monotonic()
+        assert not node._planned_overdue()
+        node._planned_wanted = time.monotonic() - PLANNED_MAX_DEFER - 0.01
+        assert node._planned_overdue()
+        node._planned_wanted = saved
 
 
 def test_diagnostics_report_state(harness):

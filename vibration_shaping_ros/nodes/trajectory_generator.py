@@ -8,7 +8,8 @@ Topics (names relative to the node's namespace):
   ~/planned_trajectory trajectory_msgs/JointTrajectory out (transient local, depth 1): the
                        whole motion after each plan, sampled at rate_hz, for a
                        joint_trajectory_controller (plans that follow each other closely
-                       are spaced out: see PLANNED_SPACING)
+                       are spaced out: see PLANNED_SPACING; a goal that arrives during a
+                       build is planned first: see PLANNED_CHUNK)
   /diagnostics         diagnostic_msgs/DiagnosticArray out: ~1 Hz, and within
                        DIAGNOSTICS_MIN_INTERVAL after goals
 
@@ -41,7 +42,7 @@ import sys
 import threading
 from time import monotonic
 import traceback
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -84,6 +85,11 @@ PLANNING_REST_MAX = 0.1  # s
 #: A ~/planned_trajectory that took t seconds to build is followed by the next one no sooner
 #: than PLANNED_SPACING * t later (plans in between are published together, as one).
 PLANNED_SPACING = 3.0
+#: Points of ~/planned_trajectory built between two looks for a waiting goal: a goal that
+#: arrives during a build interrupts it (the plan is rebuilt after the goal, from the newer
+#: motions), unless the plan has been wanted for PLANNED_MAX_DEFER s already.
+PLANNED_CHUNK = 200
+PLANNED_MAX_DEFER = 0.5  # s
 _ZERO = 1e-12  # |velocity| below which the final planned point is exactly at rest
 
 PLANNED_TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -203,6 +209,7 @@ class TrajectoryGenerator(Node):
         self._rejections_unlogged = 0
         self._planned_due = False  # a plan is not yet in ~/planned_trajectory
         self._planned_next = -math.inf  # monotonic instant of the next ~/planned_trajectory
+        self._planned_wanted: Optional[float] = None  # monotonic instant a plan became wanted
 
         self._setpoint_pub = self.create_publisher(JointTrajectory, 'joint_trajectory', 10)
         self._planned_pub = self.create_publisher(JointTrajectory, '~/planned_trajectory',
@@ -318,8 +325,9 @@ class TrajectoryGenerator(Node):
                     if (wait is not None and wait <= 0.0) or self._pending:
                         break
                     self._goal_ready.wait(wait)
-                if wait is not None and wait <= 0.0:
-                    pending, count = None, 0  # the planned trajectory first
+                if (wait is not None and wait <= 0.0
+                        and (not self._pending or self._planned_overdue())):
+                    pending, count = None, 0  # the planned trajectory (goals first, unless late)
                 else:
                     pending, self._pending = self._pending, {}
                     count, self._pending_goals = self._pending_goals, 0
@@ -328,11 +336,26 @@ class TrajectoryGenerator(Node):
                 continue
             began = monotonic()
             try:
-                self._plan_pending(pending, count)
+                planned = self._plan_pending(pending, count)
+                planning = monotonic() - began
+                if planned is not None:
+                    self._publish_planned(*planned)  # stamped at the instant of the plan
             except Exception:  # a bug must not end the planning of later goals
+                planning = monotonic() - began
                 self._reject('internal error while planning', count)
                 self.get_logger().error(f'planning failed:\n{traceback.format_exc()}')
-            self._stopped.wait(min(PLANNING_REST_MAX, PLANNING_REST * (monotonic() - began)))
+            # (the rest follows the planning time: building ~/planned_trajectory yields to goals)
+            self._stopped.wait(min(PLANNING_REST_MAX, PLANNING_REST * planning))
+
+    def _planned_overdue(self) -> bool:
+        """Whether the wanted ~/planned_trajectory waited PLANNED_MAX_DEFER (lock held)."""
+        return (self._planned_wanted is not None
+                and monotonic() - self._planned_wanted >= PLANNED_MAX_DEFER)
+
+    def _planned_interrupted(self) -> bool:
+        """Whether a waiting goal should interrupt the ~/planned_trajectory being built."""
+        with self._lock:
+            return bool(self._pending) and not self._planned_overdue()
 
     def _publish_planned(self, stamp: RosTime,
                          schedules: Optional[Mapping[str, List[object]]] = None) -> None:
@@ -340,7 +363,13 @@ class TrajectoryGenerator(Node):
         began = monotonic()
         with self._lock:
             self._planned_due = False
-        message = self.planned_trajectory(stamp, schedules)
+            if self._planned_wanted is None:
+                self._planned_wanted = began
+        message = self.planned_trajectory(stamp, schedules, self._planned_interrupted)
+        if message is None:  # a goal is waiting: plan it first, then this again
+            with self._lock:
+                self._planned_due = True
+            return
         with self._lock:
             publish = not self._stopping and self.context.ok()
         if publish:
@@ -348,9 +377,15 @@ class TrajectoryGenerator(Node):
         ended = monotonic()
         with self._lock:
             self._planned_next = ended + PLANNED_SPACING * (ended - began)
+            self._planned_wanted = None
 
-    def _plan_pending(self, pending: Mapping[str, Tuple[float, int]], count: int) -> None:
-        """Plan the pending goal of each joint in `pending`; commit the motions if in time."""
+    def _plan_pending(self, pending: Mapping[str, Tuple[float, int]], count: int
+                      ) -> Optional[Tuple[RosTime, Dict[str, List[object]]]]:
+        """
+        Plan the pending goal of each joint in `pending`; commit the motions if in time.
+
+        Return (stamp, schedules) when ~/planned_trajectory is to be published now, else None.
+        """
         goal = {name: position for name, (position, _) in pending.items()}
         config = self._config
         start = self._now()
@@ -362,7 +397,7 @@ class TrajectoryGenerator(Node):
         except GoalRejected as error:
             goals = len({serial for _, serial in pending.values()})
             self._reject(str(error), goals, superseded=count - goals)
-            return
+            return None
         for motion in motions.values():
             motion.sampler  # built here, off the stream's thread (a delayed copy shifts it)
         for name, reason in failed.items():
@@ -388,12 +423,12 @@ class TrajectoryGenerator(Node):
                 self._lookahead = min(LOOKAHEAD_MAX, max(2.0 * lookahead,
                                                          LOOKAHEAD_FACTOR * elapsed))
                 self._pending_goals += count
-                return
+                return None
             self._replans_failed += len(failed)
             self._pending_goals += len(serials - planned)
             self._goals_superseded += count - len(serials)
             if not motions:
-                return
+                return None
             self._lookahead = min(LOOKAHEAD_MAX, max(2.0 / config.rate_hz,
                                                      LOOKAHEAD_DECAY * lookahead,
                                                      LOOKAHEAD_FACTOR * elapsed))
@@ -422,10 +457,12 @@ class TrajectoryGenerator(Node):
             + (f' ({count - len(serials)} goal(s) superseded)' if count > len(serials) else ''),
             throttle_duration_sec=GOAL_LOG_THROTTLE)
         if monotonic() >= self._planned_next:
-            self._publish_planned(stamp, schedules)  # stamped at the instant of the plan
-        else:
-            with self._lock:
-                self._planned_due = True  # from the then current instant, when its turn comes
+            return stamp, schedules
+        with self._lock:
+            self._planned_due = True  # from the then current instant, when its turn comes
+            if self._planned_wanted is None:
+                self._planned_wanted = monotonic()
+        return None
 
     def _plan(self, goal: Mapping[str, float], bases: Mapping[str, object], now: float,
               replan_at: float, config: GeneratorConfig
@@ -509,10 +546,14 @@ class TrajectoryGenerator(Node):
             accelerations=[state[2] for state in states], time_from_start=Duration())]
         self._setpoint_pub.publish(message)
 
-    def planned_trajectory(self, stamp: RosTime,
-                           motions: Optional[Mapping[str, object]] = None) -> JointTrajectory:
+    def planned_trajectory(self, stamp: RosTime, motions: Optional[Mapping[str, object]] = None,
+                           interrupt: Optional[Callable[[], bool]] = None
+                           ) -> Optional[JointTrajectory]:
         """
         Sample every joint's motion from `stamp` until all rest, at rate_hz.
+
+        If `interrupt` is given and returns True before the build or between two chunks of
+        PLANNED_CHUNK points, the build stops and None is returned.
 
         `motions` maps each joint to a motion or to a schedule (motions by valid_from, each
         taking over at its valid_from); by default the node's current schedules. The first
@@ -520,6 +561,8 @@ class TrajectoryGenerator(Node):
         after the end of the motion, at rest: time_from_start strictly increases and the
         final velocity is zero, as a joint_trajectory_controller requires.
         """
+        if interrupt is not None and interrupt():
+            return None
         if motions is None:
             with self._lock:
                 motions = {name: list(schedule) for name, schedule in self._schedules.items()}
@@ -539,10 +582,16 @@ class TrajectoryGenerator(Node):
         accelerations = np.array([s[2] for s in states]).T
         velocities[-1][np.abs(velocities[-1]) < _ZERO] = 0.0
         accelerations[-1][np.abs(accelerations[-1]) < _ZERO] = 0.0
-        message.points = [JointTrajectoryPoint(
-            positions=positions[k].tolist(), velocities=velocities[k].tolist(),
-            accelerations=accelerations[k].tolist(),
-            time_from_start=seconds_to_duration(offsets[k])) for k in range(count)]
+        points = []
+        for first in range(0, count, PLANNED_CHUNK):
+            if first and interrupt is not None and interrupt():
+                return None
+            points += [JointTrajectoryPoint(
+                positions=positions[k].tolist(), velocities=velocities[k].tolist(),
+                accelerations=accelerations[k].tolist(),
+                time_from_start=seconds_to_duration(offsets[k]))
+                for k in range(first, min(count, first + PLANNED_CHUNK))]
+        message.points = points
         return message
 
     def _publish_due_diagnostics(self) -> None:
