@@ -8,11 +8,9 @@ motion for the (small) error of sampling the motion at all.
 """
 import math
 import os
-from pathlib import Path
 import signal
 import subprocess
 import sys
-import threading
 import time
 import warnings
 
@@ -23,6 +21,7 @@ if 'OPENBLAS_NUM_THREADS' not in os.environ:
 
 from builtin_interfaces.msg import Duration, Time
 from installed import installed_executable
+from node_harness import CONFIG, load_config, NAMES, SpinThread, wait_for, write_config
 import numpy as np
 import pytest
 from rclpy.node import Node
@@ -42,29 +41,12 @@ from vibration_shaping_ros.nodes.flexible_axis_sim import (
 )
 from vibration_shaping_ros.nodes.parameters import ParameterError, sim_config_from_values
 from vibration_shaping_ros.nodes.trajectory_generator import make_executor, TrajectoryGenerator
-import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / 'config' / 'small_arm.yaml'
-PACKAGE = 'vibration_shaping_ros'
-NAMES = ['shoulder_pan', 'shoulder_lift', 'elbow', 'wrist']
 GENERIC = '/**'
 OWN = '/**/flexible_axis_sim'
 NS = 1_000_000_000
 MS = 1_000_000
 EXACT = 1e-10  # rad: rounding only (deflections are a few mrad)
-
-
-def load_config():
-    with open(CONFIG) as stream:
-        return yaml.safe_load(stream)
-
-
-def write_config(tmp_path, config, name='params.yaml'):
-    path = tmp_path / name
-    with open(path, 'w') as stream:
-        yaml.safe_dump(config, stream)
-    return path
 
 
 def plant_axes(config=None):
@@ -450,8 +432,6 @@ class Harness:
     """Nodes spun by one executor in a background thread, and a probe that records."""
 
     def __init__(self, context, *nodes, states=True):
-        self.context = context
-        self.nodes = nodes
         self.probe = Node('sim_probe', context=context)
         self.deflection, self.joint_states, self.load, self.setpoints = [], [], [], []
         self.probe.create_subscription(JointState, '/flexible_axis_sim/deflection',
@@ -466,35 +446,16 @@ class Harness:
         self.setpoint_pub = self.probe.create_publisher(JointTrajectory, '/joint_trajectory',
                                                         1000)
         self.goal_pub = self.probe.create_publisher(JointState, '/trajectory_generator/goal', 10)
-        self.executor = make_executor(context)
-        for node in (*nodes, self.probe):
-            self.executor.add_node(node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        while not self._stop.is_set() and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.02)
+        self._spinner = SpinThread(context, *nodes, self.probe)
 
     def now_ns(self):
         return self.probe.get_clock().now().nanoseconds
 
     def wait_for(self, predicate, timeout=10.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            time.sleep(0.005)
-        return bool(predicate())
+        return wait_for(predicate, timeout)
 
     def close(self):
-        self._stop.set()
-        self._thread.join(timeout=5.0)
-        self.executor.shutdown()
-        self.probe.destroy_node()
-        for node in self.nodes:
-            node.destroy_node()
+        self._spinner.close()
 
 
 def stamps_ns(messages):

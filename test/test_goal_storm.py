@@ -19,28 +19,21 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from installed import installed_executable
+from node_harness import CONFIG, load_config, NAMES, SpinThread, wait_for
 import numpy as np
 import pytest
 from rclpy.node import Node
-from test_trajectory_generator import (
-    CONFIG,
-    Harness,
-    load_config,
-    NAMES,
-    TIGHT,
-    unique_namespace,
-)
+from test_trajectory_generator import Harness, TIGHT, unique_namespace
 from trajectory_msgs.msg import JointTrajectory
+from vibration_shaping_ros.bench import cpu_seconds
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.reference import ruckig_reference
 from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE, ShapedMotion
-from vibration_shaping_ros.nodes.trajectory_generator import make_executor
 
 PUBLISHER = Path(__file__).resolve().parent / 'goal_storm_publisher.py'
 STORM_S = 10.0
@@ -58,13 +51,6 @@ REASONS = {'unknown': 'unknown joint(s): no_such_joint', 'nan': 'is not finite (
            'duplicated': 'duplicated joint name(s)'}
 
 
-def cpu_seconds(pid):
-    """Return the CPU time (user + system, s) process `pid` has used, from /proc/<pid>/stat."""
-    with open(f'/proc/{pid}/stat') as stream:
-        fields = stream.read().rpartition(')')[2].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
 def rss_kb(pid):
     """Return the resident set size (kB) of process `pid`, from /proc/<pid>/status."""
     with open(f'/proc/{pid}/status') as stream:
@@ -78,7 +64,6 @@ class Receiver:
     """Record the setpoints and the diagnostics of the generator in `namespace`."""
 
     def __init__(self, context, namespace):
-        self.context = context
         self.node = Node('storm_probe', context=context, namespace=namespace)
         self.hardware_id = f'{namespace}/trajectory_generator'
         self.setpoints = []
@@ -87,26 +72,15 @@ class Receiver:
                                       2000)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                       200)
-        self.executor = make_executor(context)
-        self.executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self._spinner = SpinThread(context, self.node)
 
     def _on_diagnostics(self, message):
         for status in message.status:
             if status.hardware_id == self.hardware_id:
                 self.statuses.append((time.time(), {kv.key: kv.value for kv in status.values}))
 
-    def _spin(self):
-        while not self._stop.is_set() and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.02)
-
     def close(self):
-        self._stop.set()
-        self._thread.join(timeout=5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
+        self._spinner.close()
 
 
 @contextlib.contextmanager
@@ -118,16 +92,6 @@ def uncaptured(request):
         return
     with capture.global_and_fixture_disabled():
         yield
-
-
-def wait_for(predicate, timeout, process=None):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        assert process is None or process.poll() is None, 'the node exited early'
-        time.sleep(0.01)
-    return bool(predicate())
 
 
 def stream_arrays(setpoints):

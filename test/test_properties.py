@@ -142,14 +142,24 @@ def plan_or_explain(method, start, goal, limits, modes, start_time):
 
 
 # --- properties ---------------------------------------------------------------------------------
+def plan_case(case):
+    """Plan a drawn case (see plan_or_explain); None if refused with a message."""
+    profile, shaper, modes, limits, start, goal, start_time = case
+    method = profile if shaper == 'none' else f'{profile}+{shaper}'
+    return plan_or_explain(method, start, goal, limits, modes, start_time)
+
+
+def check_case(case, motion):
+    profile, _, _, limits, start, goal, start_time = case
+    check_motion(motion, profile, limits, start, goal, start_time)
+
+
 @_settings(150)
 @given(cases())
 def test_every_method_holds_its_guarantees(case):
-    profile, shaper, modes, limits, start, goal, start_time = case
-    method = profile if shaper == 'none' else f'{profile}+{shaper}'
-    motion = plan_or_explain(method, start, goal, limits, modes, start_time)
+    motion = plan_case(case)
     if motion is not None:
-        check_motion(motion, profile, limits, start, goal, start_time)
+        check_case(case, motion)
 
 
 @_settings(60)
@@ -157,26 +167,22 @@ def test_every_method_holds_its_guarantees(case):
              shapers=('none', 'zv', 'mzv', 'zvd', 'zvdd')))
 def test_jerk_bounded_methods_hold_their_guarantees(case):
     """The profiles that must honour the jerk limit, with the closed-form shapers."""
-    profile, shaper, modes, limits, start, goal, start_time = case
-    method = profile if shaper == 'none' else f'{profile}+{shaper}'
-    motion = plan_or_explain(method, start, goal, limits, modes, start_time)
+    motion = plan_case(case)
     if motion is not None:
-        check_motion(motion, profile, limits, start, goal, start_time)
+        check_case(case, motion)
 
 
 @_settings(40)
 @given(cases(shapers=('none', 'zv', 'zvd', 'ei')), st.floats(0.0, 1.0))
 def test_synchronized_motions_hold_their_guarantees(case, stretch):
     """A motion stretched to end later (as synchronize_joints does) keeps every guarantee."""
-    profile, shaper, modes, limits, start, goal, start_time = case
-    method = profile if shaper == 'none' else f'{profile}+{shaper}'
-    motion = plan_or_explain(method, start, goal, limits, modes, start_time)
+    motion = plan_case(case)
     if motion is None:
         return
     end = motion.end_time + stretch * (motion.end_time - motion.start_time + 1.0)
     stretched = motion.stretched(end)
     assert stretched.end_time == pytest.approx(end, rel=1e-12, abs=1e-9)
-    check_motion(stretched, profile, limits, start, goal, start_time)
+    check_case(case, stretched)
 
 
 @pytest.mark.parametrize('method', list(PROFILES) + ['ruckig+zvd', 'damped_jerk+zv',

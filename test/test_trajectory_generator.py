@@ -7,16 +7,16 @@ starts the INSTALLED executable (found as `ros2 run` finds it) in its own proces
 import itertools
 import math
 import os
-from pathlib import Path
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from installed import installed_executable
+from node_harness import (CONFIG, load_config, NAMES, ROOT, SpinThread, wait_for,
+                          write_config)
 import numpy as np
 import pytest
 from rclpy.node import Node
@@ -31,25 +31,8 @@ from vibration_shaping_ros.nodes.trajectory_generator import (
     PLANNED_TRAJECTORY_QOS,
     TrajectoryGenerator,
 )
-import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / 'config' / 'small_arm.yaml'
-PACKAGE = 'vibration_shaping_ros'
 TIGHT = 1e-9
-NAMES = ['shoulder_pan', 'shoulder_lift', 'elbow', 'wrist']
-
-
-def load_config():
-    with open(CONFIG) as stream:
-        return yaml.safe_load(stream)
-
-
-def write_config(tmp_path, config, name='params.yaml'):
-    path = tmp_path / name
-    with open(path, 'w') as stream:
-        yaml.safe_dump(config, stream)
-    return path
 
 
 _namespaces = itertools.count()
@@ -86,12 +69,7 @@ class Harness:
                                        self.plans.append, PLANNED_TRAJECTORY_QOS)
         self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
         self.goal_pub = self.probe.create_publisher(JointState, 'trajectory_generator/goal', 10)
-        self.executor = make_executor(context)
-        self.executor.add_node(node)
-        self.executor.add_node(self.probe)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self._spinner = SpinThread(context, node, self.probe)
         assert self.wait_for(lambda: self.goal_pub.get_subscription_count() > 0
                              and self.setpoints), 'no discovery'
 
@@ -101,17 +79,8 @@ class Harness:
         if message.status and message.status[0].hardware_id == own:
             self.diagnostics.append(message)
 
-    def _spin(self):
-        while not self._stop.is_set() and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.02)
-
     def wait_for(self, predicate, timeout=10.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            time.sleep(0.005)
-        return bool(predicate())
+        return wait_for(predicate, timeout)
 
     def send(self, names, positions):
         """Publish a goal; return the count of accepted and rejected goals before it."""
@@ -137,11 +106,7 @@ class Harness:
         return self.node.stamp_time(self.setpoints[-1].header.stamp)
 
     def close(self):
-        self._stop.set()
-        self._thread.join(timeout=5.0)
-        self.executor.shutdown()
-        self.probe.destroy_node()
-        self.node.destroy_node()
+        self._spinner.close()
 
 
 @pytest.fixture
