@@ -212,7 +212,7 @@ def _move(rep: int, index: int) -> Tuple[float, float]:
 
 
 def sample_setpoint(motions: Sequence[Any], time_s: float) -> np.ndarray:
-    """Sample every joint at `time_s` as TrajectoryGenerator.sample does: shape (4, joints)."""
+    """Sample every joint at `time_s` as the node's tick does: shape (4, joints)."""
     return np.array([motion.state_at(time_s) for motion in motions]).T
 
 

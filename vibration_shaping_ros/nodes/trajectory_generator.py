@@ -134,14 +134,6 @@ def parse_goal(message: JointState, config: GeneratorConfig) -> Dict[str, float]
     return goal
 
 
-def motion_at(schedule: Sequence[object], time: float) -> object:
-    """Return the motion of `schedule` (sorted by valid_from) in effect at `time`."""
-    for motion in reversed(schedule):
-        if motion.valid_from <= time:
-            return motion
-    return schedule[0]
-
-
 def evaluate_schedule(schedule: Sequence[object], times: np.ndarray) -> np.ndarray:
     """Evaluate a joint's schedule at `times`, each motion from its valid_from on: (4, n)."""
     times = np.asarray(times, dtype=float)
@@ -212,6 +204,8 @@ class TrajectoryGenerator(Node):
         self._planned_wanted: Optional[float] = None  # monotonic instant a plan became wanted
 
         self._setpoint_pub = self.create_publisher(JointTrajectory, 'joint_trajectory', 10)
+        self._setpoint = JointTrajectory(joint_names=list(self._names), points=[
+            JointTrajectoryPoint(time_from_start=Duration())])  # refilled by every tick
         self._planned_pub = self.create_publisher(JointTrajectory, '~/planned_trajectory',
                                                   PLANNED_TRAJECTORY_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -275,15 +269,6 @@ class TrajectoryGenerator(Node):
     def _moving(self, now: float) -> List[str]:
         motions = self.motions
         return [name for name in self._names if now < motions[name].end_time]
-
-    def sample(self, time: float) -> np.ndarray:
-        """Sample every joint at `time`: position, velocity, acceleration, jerk (4, joints)."""
-        with self._lock:
-            return np.array(self._sample(time)).T
-
-    def _sample(self, time: float) -> List[Tuple[float, float, float, float]]:
-        """(position, velocity, acceleration, jerk) of each joint at `time` (exact, fast)."""
-        return [motion_at(self._schedules[name], time).state_at(time) for name in self._names]
 
     # ---- parameters -------------------------------------------------------------------------
 
@@ -532,18 +517,22 @@ class TrajectoryGenerator(Node):
     def _on_tick(self) -> None:
         stamp = self.get_clock().now()
         time = self.time_of(stamp.nanoseconds)
+        states = []
         with self._lock:
             self._last_sample = max(self._last_sample, time)
-            for schedule in self._schedules.values():
+            for name in self._names:
+                schedule = self._schedules[name]
                 while len(schedule) > 1 and schedule[1].valid_from <= time:
-                    del schedule[0]  # taken over for good
-            states = self._sample(time)
-        message = JointTrajectory()
+                    del schedule[0]  # taken over for good: the first one is in effect
+                states.append(schedule[0].state_at(time))
+        positions, velocities, accelerations, _ = zip(*states)
+        # One message, reused (publish serialises it at once): this runs rate_hz times a second.
+        message = self._setpoint
         message.header.stamp = stamp.to_msg()
-        message.joint_names = list(self._names)
-        message.points = [JointTrajectoryPoint(
-            positions=[state[0] for state in states], velocities=[state[1] for state in states],
-            accelerations=[state[2] for state in states], time_from_start=Duration())]
+        point = message.points[0]
+        point.positions = positions
+        point.velocities = velocities
+        point.accelerations = accelerations
         self._setpoint_pub.publish(message)
 
     def planned_trajectory(self, stamp: RosTime, motions: Optional[Mapping[str, object]] = None,
