@@ -141,7 +141,7 @@ class PiecewiseReference:
 
     def state(self, time: float) -> State:
         """(position, velocity, acceleration) at `time`, right-continuous."""
-        return tuple(float(self.evaluate(time, k)) for k in range(3))
+        return tuple(float(value) for value in self.derivatives(time, 3))
 
     def time_scaled(self, factor: float) -> 'PiecewiseReference':
         """

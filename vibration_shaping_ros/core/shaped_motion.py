@@ -170,11 +170,12 @@ class ShapedMotion:
         events = events[(events >= first) & (events <= self.end_time)]
         grid = np.linspace(first, self.end_time, _DENSE_SAMPLES)
         left, right = events - _ONE_SIDED, events + _ONE_SIDED
-        times = np.concatenate([grid, left[left >= first], right])
-        states = self.evaluate(times)
-        jerk = float(np.max(np.abs(states[3])))
         inner = left >= first
-        jumps = self.evaluate(right[inner])[2] - self.evaluate(left[inner])[2]
+        states = self.evaluate(np.concatenate([grid, left[inner], right]))
+        jerk = float(np.max(np.abs(states[3])))
+        # the one-sided accelerations were sampled above: left[inner], then right
+        lefts = states[2, len(grid):len(grid) + int(inner.sum())]
+        jumps = states[2, len(grid) + len(lefts):][inner] - lefts
         # A finite jerk moves the acceleration by at most 2 _ONE_SIDED jerk across an event;
         # anything beyond that (and rounding) is a jump, however small the motion.
         # (A motion at rest has no acceleration to scale by: rounding is measured against the
@@ -270,15 +271,19 @@ class ShapedMotion:
         The reference's future is replanned from the reference's own state at `time`. If the
         output would break a limit (a reversal swings the reference acceleration inside the
         filter window), gentler references are tried; if none fits now, the change is made at
-        the earliest later instant where one does (at the latest once the motion has ended).
-        Raises ValueError for a goal outside the position bounds.
+        the first of a sequence of later instants (spaced ever wider) where one does, at the
+        latest once the motion has ended. Raises ValueError for a goal outside the position
+        bounds, RuntimeError if no instant up to the end fits.
         """
         goal = float(goal)
         self.limits.check_position(goal)
         step = max(self.span, 1e-3) / 8.0
-        instant = max(time, self.valid_from)
+        since = max(time, self.valid_from)
+        history = self.reference.dropped_before(since - self.span)
+        planners = [self.planner, *self.planner.gentler(self.limits.max_jerk)]
+        instant = since
         while True:
-            candidate = self._try_replan(instant, goal, since=max(time, self.valid_from))
+            candidate = self._try_replan(instant, goal, since, history, planners)
             if candidate is not None:
                 return candidate
             if instant > self.end_time:
@@ -286,11 +291,11 @@ class ShapedMotion:
             instant += step
             step *= 1.5  # later tries further apart: an infeasible state can last a while
 
-    def _try_replan(self, time: float, goal: float, since: float) -> Optional['ShapedMotion']:
-        """Replan the reference at `time`; the result is valid from `since` <= `time`."""
+    def _try_replan(self, time: float, goal: float, since: float,
+                    history: PiecewiseReference, planners: Sequence[ReferencePlanner]
+                    ) -> Optional['ShapedMotion']:
+        """Replan `history` at `time` (the first of `planners` that fits); valid from `since`."""
         state = self.reference.state(time)
-        history = self.reference.dropped_before(since - self.span)
-        planners = [self.planner, *self.planner.gentler(self.limits.max_jerk)]
         for planner in planners:
             try:
                 reference = history.followed_by(planner.plan(state, goal, time))

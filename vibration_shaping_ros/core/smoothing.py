@@ -86,17 +86,9 @@ class SmoothingFilter:
     def transfer(self, frequency_hz: ArrayLike) -> np.ndarray:
         """Complex frequency response F(j 2 pi f)."""
         s = 2j * np.pi * np.asarray(frequency_hz, dtype=float) + self.decay
-        return self.height * self.length * np.where(
+        return self.jerk_factor * np.where(
             np.abs(s) * self.length < 1e-8, 1.0 - s * self.length / 2,
             -np.expm1(-s * self.length) / np.where(s == 0, 1.0, s * self.length))
-
-    def convolve(self, reference: PiecewiseReference, times: ArrayLike) -> np.ndarray:
-        """Return the filtered position (h * q)(t) at `times`, exact."""
-        return FilteredReference(self, reference).outputs(times)[0]
-
-    def outputs(self, reference: PiecewiseReference, times: ArrayLike) -> np.ndarray:
-        """Return position, velocity, acceleration and jerk of h * q at `times`: (4, n)."""
-        return FilteredReference(self, reference).outputs(times)
 
 
 def _integral_terms(coefficients: np.ndarray, local: np.ndarray,
