@@ -467,14 +467,13 @@ class StreamingSimulator:
         self._out = np.zeros(self._n + 1)
         self.reset(x0)
 
-    def reset(self, x0: Optional[ArrayLike] = None, time: Optional[float] = None,
-              sample: Optional[Sample] = None) -> None:
-        """Set the state (and optionally the last sample time, s, and (p, v, a))."""
+    def reset(self, x0: Optional[ArrayLike] = None) -> None:
+        """Set the state to `x0` (default: at rest) and forget the last sample."""
         self._z = np.zeros(self._n + 5)
         if x0 is not None:
             self._z[:self._n] = np.array(x0, dtype=float).reshape(self._n)
-        self._time = None if time is None else float(time)
-        self._sample = None if sample is None else tuple(float(s) for s in sample)
+        self._time: Optional[float] = None
+        self._sample: Optional[Sample] = None
 
     @property
     def axis(self) -> FlexibleAxis:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Optional, Sequence, Tuple
+from typing import Optional, Tuple
 
 
 def _finite_positive(name: str, value: float) -> float:
@@ -119,12 +119,3 @@ class JointLimits:
     def as_tuple(self) -> Tuple[float, float, float]:
         """(max_velocity, max_acceleration, max_jerk)."""
         return (self.max_velocity, self.max_acceleration, self.max_jerk)
-
-
-def modes_from_arrays(frequencies_hz: Sequence[float],
-                      damping_ratios: Sequence[float]) -> Tuple[Mode, ...]:
-    """Build modes from parallel arrays (the YAML form); lengths must match."""
-    if len(frequencies_hz) != len(damping_ratios):
-        raise ValueError(f'frequencies_hz has {len(frequencies_hz)} entries but damping_ratios '
-                         f'has {len(damping_ratios)}')
-    return tuple(Mode(f, z) for f, z in zip(frequencies_hz, damping_ratios))

@@ -273,7 +273,6 @@ def _last_crossing_free(axis: FlexibleAxis, state: np.ndarray, tolerance: float,
     while hi > 0:
         lo = max(0, hi - _CHUNK)
         tau = np.minimum(np.arange(lo, hi + 1) * dtau, horizon)
-        tau[-1] = min(hi * dtau, horizon)
         e, rate = axis.free_response(state, tau)
         if hi == count:
             e[-1] = 0.0                       # the bound holds at the horizon
@@ -353,7 +352,7 @@ def _last_crossing_motion(axis: FlexibleAxis, response: MotionResponse,
     if n < 2:
         return None
     value_at, rate_at = _motion_evaluators(axis, response)
-    values = response.deflection[:n].copy()
+    values = response.deflection[:n]
     if abs(values[-1]) > tolerance:
         return response.end_time
     return _last_crossing(response.times[:n], values, response.deflection_rate[:n],

@@ -380,11 +380,6 @@ class PlantStream:
         """Whether the actuator rests after a gap in the setpoints."""
         return self._resting
 
-    @property
-    def latest_ns(self) -> Optional[int]:
-        """Instant (ns) of the latest accepted setpoint."""
-        return self._knots[-1].time_ns if self._knots else None
-
     def states(self) -> List[Optional[np.ndarray]]:
         """Return the state vector of each joint's plant (None for a rigid joint)."""
         return [self._bank.state(joint) for joint in range(self._n)]
@@ -521,11 +516,6 @@ class SetpointRejected(ValueError):
 def stamp_to_ns(stamp: Time) -> int:
     """Convert a builtin_interfaces Time (or Duration) to integer nanoseconds."""
     return int(stamp.sec) * _NS + int(stamp.nanosec)
-
-
-def ns_to_stamp(time_ns: int) -> Time:
-    """Convert integer nanoseconds to a builtin_interfaces Time."""
-    return Time(sec=int(time_ns // _NS), nanosec=int(time_ns % _NS))
 
 
 def _values(values: Sequence[float], count: int, field: str, index: int,

@@ -106,16 +106,11 @@ class GeneratorConfig:
 
     def describe(self) -> str:
         """One line for logs and diagnostics."""
-        planners = '; '.join(f'{name}: {_describe(planner)}'
+        planners = '; '.join(f'{name}: {planner.describe()}'
                              for name, planner in self.planners.items())
         synchronized = ' synchronize_joints=true' if self.synchronize_joints else ''
         return (f'profile={self.profile} shaper={self.shaper} rate_hz={self.rate_hz:g}'
                 f'{synchronized} [{planners}]')
-
-
-def _describe(planner: Any) -> str:
-    describe = getattr(planner, 'describe', None)
-    return describe() if callable(describe) else repr(planner)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -323,14 +318,6 @@ def joints_from_values(values: Mapping[str, Any],
     return tuple(JointConfig(name=joint, modes=_modes(values, joint),
                              limits=_limits(values, joint) if with_limits else None)
                  for joint in names)
-
-
-def joints_from_node(node: Node, with_limits: bool = True) -> Tuple[JointConfig, ...]:
-    """Build the joint description from a node's declared parameters."""
-    names = [str(name) for name in (_value(node, 'joint_names') or [])]
-    values = parameter_values(node, ['joint_names']
-                              + joint_parameter_names(names, with_limits))
-    return joints_from_values(values, with_limits)
 
 
 def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
