@@ -638,12 +638,7 @@ class RosBench:
         from sensor_msgs.msg import JointState
         from trajectory_msgs.msg import JointTrajectory
 
-        try:
-            from rclpy.experimental import EventsExecutor
-            executor_name = 'EventsExecutor'
-        except ImportError:  # pragma: no cover - older rclpy
-            EventsExecutor = None
-            executor_name = 'SingleThreadedExecutor'
+        from .nodes.trajectory_generator import make_executor
 
         # An own domain, on this machine only: the benchmark publishes goals.
         domain = int(os.environ.get('VSR_BENCH_DOMAIN_ID', 0)) or random.SystemRandom().randint(
@@ -664,11 +659,7 @@ class RosBench:
                                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
                 node.create_subscription(JointTrajectory, f'/{NODE_NAME}/planned_trajectory',
                                          self._on_planned, planned_qos, raw=True)
-                if EventsExecutor is not None:
-                    self.executor = EventsExecutor(context=context)
-                else:  # pragma: no cover
-                    from rclpy.executors import SingleThreadedExecutor
-                    self.executor = SingleThreadedExecutor(context=context)
+                self.executor = make_executor(context)
                 self.executor.add_node(node)
                 started = time.monotonic()
                 self._start(domain, workdir)
@@ -678,7 +669,7 @@ class RosBench:
                 startup = time.monotonic() - started
                 self._spin_for(0.5)
                 result = self._phases()
-                result.update({'executor': executor_name, 'startup_s': startup,
+                result.update({'executor': type(self.executor).__name__, 'startup_s': startup,
                                'domain_id': domain,
                                'method': self.method, 'rate_hz': RATE_HZ,
                                'joints': len(self.names),

@@ -228,8 +228,7 @@ def run_compare(args: argparse.Namespace, out) -> None:
     _check_tolerance(args)
     if not args.mode:
         raise UsageError('compare needs at least one --mode F:Z')
-    methods = [name.strip() for name in args.methods.split(',') if name.strip()]
-    rows = compare_methods(methods, args.start, args.goal, _limits(args), args.mode,
+    rows = compare_methods(_names(args.methods), args.start, args.goal, _limits(args), args.mode,
                            args.plant_mode, args.tolerance, args.uncertainty)
     if args.json:
         json.dump(rows, out, indent=1)

@@ -326,10 +326,7 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
     from vibration_shaping_ros.core.methods import MotionPlanner
 
     joints = joints_from_values(values, with_limits=True)
-    rate_hz = values.get('rate_hz')
-    rate_hz = DEFAULT_RATE_HZ if rate_hz is None else rate_hz
-    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0.0):
-        raise ParameterError('rate_hz', f'must be finite and > 0, got {rate_hz!r}')
+    rate_hz = _positive(values, 'rate_hz', DEFAULT_RATE_HZ)
     profile = str(values.get('profile') or DEFAULT_PROFILE)
     shaper = str(values.get('shaper') or DEFAULT_SHAPER)
     if profile not in PROFILE_NAMES:
@@ -381,7 +378,7 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
     synchronize = DEFAULT_SYNCHRONIZE_JOINTS if synchronize is None else synchronize
     if not isinstance(synchronize, bool):
         raise ParameterError('synchronize_joints', f'must be true or false, got {synchronize!r}')
-    return GeneratorConfig(joints=joints, rate_hz=float(rate_hz), profile=profile,
+    return GeneratorConfig(joints=joints, rate_hz=rate_hz, profile=profile,
                            shaper=shaper, initial_positions=tuple(initial), planners=planners,
                            synchronize_joints=synchronize)
 

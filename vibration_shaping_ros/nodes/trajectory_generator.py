@@ -372,6 +372,7 @@ class TrajectoryGenerator(Node):
         Return (stamp, schedules) when ~/planned_trajectory is to be published now, else None.
         """
         goal = {name: position for name, (position, _) in pending.items()}
+        serials = {serial for _, serial in pending.values()}  # the goals these come from
         config = self._config
         start = self._now()
         with self._lock:
@@ -380,8 +381,7 @@ class TrajectoryGenerator(Node):
         try:
             motions, fresh, failed = self._plan(goal, bases, start, start + lookahead, config)
         except GoalRejected as error:
-            goals = len({serial for _, serial in pending.values()})
-            self._reject(str(error), goals, superseded=count - goals)
+            self._reject(str(error), len(serials), superseded=count - len(serials))
             return None
         for motion in motions.values():
             motion.sampler  # built here, off the stream's thread (a delayed copy shifts it)
@@ -390,7 +390,6 @@ class TrajectoryGenerator(Node):
                                       'trying again', throttle_duration_sec=GOAL_LOG_THROTTLE)
         # The `count` goals taken: those of which a joint is planned now are accepted; those
         # all of whose joints failed to replan stay pending; the others were superseded.
-        serials = {serial for _, serial in pending.values()}
         planned = {serial for name, (_, serial) in pending.items() if name in motions}
         with self._lock:
             stamp = self.get_clock().now()
