@@ -452,7 +452,8 @@ def _ei_design(name: str, z: float, vtol: float) -> Tuple[Tuple[float, ...], Tup
     taus = math.pi * np.arange(count, dtype=float)
     kinds = _features(count)
     ratios = _extrema_near_design(base, taus, 0.0, kinds)
-    steps = max(1, math.ceil(z / _DAMPING_STEP - 1e-9))
+    # z = 0: one solve, to locate the extrema; else from 0 up to z in steps of _DAMPING_STEP
+    steps = max(1, math.ceil(z / _DAMPING_STEP - 1e-9)) if z > 0.0 else 0
     x = _EIProblem(count, 0.0, vtol).pack(base, taus, ratios)
     for damping in np.linspace(0.0, z, steps + 1):
         problem = _EIProblem(count, float(damping), vtol)
