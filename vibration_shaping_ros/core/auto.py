@@ -40,14 +40,18 @@ Candidates:
   continues with plain ruckig and no longer cancels the modes. Use optimal=False where goals
   change during moves.
 
-Prediction is exact and cheap. The plants are linear and the settle time depends only on the
-plant state at the end of the motion (`metrics.settle_delay`): each unshaped motion is simulated
-once per plant (all plants on one grid, the motion evaluated once), and a shaper (A_i, t_i) of
-length t_n turns its end state x into sum_i A_i Phi(t_n - t_i) x, Phi the plant's free
-transition matrix. Candidates are visited in order of duration (or of a lower bound of it for
-the fitted ones, which are built only when reached) and dropped as soon as that duration, or
-one plant's settle time, reaches the best worst case found so far. The winner is re-checked with
-the core's `settle_time` on its own motion (the number reported); near ties are re-checked too.
+Prediction is cheap, and exact except for one approximation: a smoothed profile with a shaper
+is predicted from its tuning without the shaper (m and the reference acceleration), while its
+planner tunes with the shaper in place and may pick a slightly different motion; the re-check
+below runs on the planned motion itself. The plants are linear and the settle time depends
+only on the plant state at the end of the motion (`metrics.settle_delay`): each unshaped
+motion is simulated once per plant (all plants on one grid, the motion evaluated once), and a
+shaper (A_i, t_i) of length t_n turns its end state x into sum_i A_i Phi(t_n - t_i) x, Phi
+the plant's free transition matrix. Candidates are visited in order of duration (or of a lower
+bound of it for the fitted ones, which are built only when reached) and dropped as soon as that
+duration, or one plant's settle time, reaches the best worst case found so far. The winner is
+re-checked with the core's `settle_time` on its own motion (the number reported); near ties are
+re-checked too.
 
 The optimal candidate is built first (it usually wins and then prunes most others at once).
 
@@ -178,7 +182,7 @@ class Candidate:
         return text
 
     def planner(self, limits: JointLimits, modes: Sequence[Mode]) -> MotionPlanner:
-        """Return the MotionPlanner of this candidate (none for the fitted ruckig)."""
+        """Return the MotionPlanner of this candidate (ValueError: fitted and optimal ones)."""
         if self.profile in (FITTED, OPTIMAL):
             raise ValueError(f'a {self.profile} candidate has no MotionPlanner')
         modes = tuple(modes)

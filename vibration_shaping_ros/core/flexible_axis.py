@@ -455,7 +455,7 @@ class StreamingSimulator:
     Exact simulation fed one actuator sample at a time (same step as `simulate`).
 
     One fused product per step: [x; e] <- [[Phi, G]; [C Phi, C G]] [x; d]; the matrices of
-    the last step length are kept at hand (steps within 1 ps of it reuse them).
+    the last step length are kept at hand (steps within 0.5 ps of it reuse them).
     """
 
     def __init__(self, axis: FlexibleAxis, x0: Optional[ArrayLike] = None) -> None:

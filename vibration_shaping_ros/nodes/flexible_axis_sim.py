@@ -33,7 +33,8 @@ now - delay_s and not later than the latest setpoint. While setpoints arrive in 
 published state is delay_s old (default 10 ms: five periods of a 500 Hz setpoint stream) plus
 less than one output period, and one state is published per tick; header.stamp is always the
 instant whose state the message carries. Late setpoints stall the output, which then catches up
-(at most MAX_BURST states per tick); states more than MAX_BACKLOG_S behind are skipped.
+(at most MAX_BURST states per tick); once the backlog exceeds MAX_BACKLOG_S, all but the latest
+MAX_BURST instants of it are skipped.
 
 Gaps. When no setpoint arrives for gap_timeout_s past the latest one, the actuator is taken to
 rest at the latest setpoint's position from that setpoint's instant on; had it been moving, it
@@ -91,7 +92,7 @@ NODE_NAME = 'flexible_axis_sim'
 MAX_BURST = 100
 """Most states published in one tick while catching up."""
 MAX_BACKLOG_S = 2.0
-"""States further behind than this (s) are skipped rather than published."""
+"""A backlog longer than this (s) is skipped, but for its latest MAX_BURST instants."""
 DROP_LOG_THROTTLE = 1.0  # s
 QUEUE_DEPTH = 100  # published states: a catch-up burst is at most MAX_BURST
 SETPOINT_QUEUE_DEPTH = 1000  # received setpoints: 2 s of a 500 Hz stream, should we lag

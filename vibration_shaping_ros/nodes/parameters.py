@@ -14,11 +14,13 @@ The joint description (the same for both nodes, usually in a ``/**`` YAML sectio
         min_position: -2.5              # optional
         max_position: 2.5               # optional
 
-Every value is checked by the core constructors (Mode, JointLimits, MotionPlanner), which raise
-ValueError with a message; this module only names the parameter at fault (ParameterError) and
-wires the checks to ROS: at start-up (declare_* then *_from_node raise ParameterError) and on
-``set_parameters`` (ParameterGuard: the change is refused with the reason, or accepted and
-handed to the node as a new, fully built configuration).
+The modes, limits and methods are checked by the core constructors (Mode, JointLimits,
+MotionPlanner), which raise ValueError with a message; this module checks what only a node has
+(rate_hz, profile and shaper names, initial_positions, synchronize_joints, the simulator's
+timing), names the parameter at fault (ParameterError) and wires the checks to ROS: at
+start-up (declare_* then *_from_node raise ParameterError) and on ``set_parameters``
+(ParameterGuard: the change is refused with the reason, or accepted and handed to the node as
+a new, fully built configuration).
 """
 from __future__ import annotations
 
