@@ -3,7 +3,7 @@ from pathlib import Path
 import threading
 import time
 
-from vibration_shaping_ros.nodes.trajectory_generator import make_executor
+from vibration_shaping_ros.nodes.runtime import make_executor
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -40,7 +40,8 @@ from vibration_shaping_ros.nodes.flexible_axis_sim import (
     TrajectoryParser,
 )
 from vibration_shaping_ros.nodes.parameters import ParameterError, sim_config_from_values
-from vibration_shaping_ros.nodes.trajectory_generator import make_executor, TrajectoryGenerator
+from vibration_shaping_ros.nodes.runtime import make_executor
+from vibration_shaping_ros.nodes.trajectory_generator import TrajectoryGenerator
 
 GENERIC = '/**'
 OWN = '/**/flexible_axis_sim'

@@ -24,8 +24,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from vibration_shaping_ros.nodes.parameters import ParameterError
+from vibration_shaping_ros.nodes.runtime import make_executor
 from vibration_shaping_ros.nodes.trajectory_generator import (
-    make_executor,
     PLANNED_CHUNK,
     PLANNED_MAX_DEFER,
     PLANNED_TRAJECTORY_QOS,

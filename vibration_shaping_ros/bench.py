@@ -638,7 +638,7 @@ class RosBench:
         from sensor_msgs.msg import JointState
         from trajectory_msgs.msg import JointTrajectory
 
-        from .nodes.trajectory_generator import make_executor
+        from .nodes.runtime import make_executor
 
         # An own domain, on this machine only: the benchmark publishes goals.
         domain = int(os.environ.get('VSR_BENCH_DOMAIN_ID', 0)) or random.SystemRandom().randint(

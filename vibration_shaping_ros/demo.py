@@ -142,8 +142,8 @@ class Demo:
         from sensor_msgs.msg import JointState
         from trajectory_msgs.msg import JointTrajectory
 
-        from vibration_shaping_ros.nodes.trajectory_generator import (
-            make_executor, PLANNED_TRAJECTORY_QOS)
+        from vibration_shaping_ros.nodes.runtime import make_executor
+        from vibration_shaping_ros.nodes.trajectory_generator import PLANNED_TRAJECTORY_QOS
 
         self.context = context
         self.node = Node('vibration_shaping_demo', context=context)

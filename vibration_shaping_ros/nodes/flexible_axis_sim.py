@@ -70,7 +70,6 @@ if 'OPENBLAS_NUM_THREADS' not in os.environ:
     os.environ['OPENBLAS_NUM_THREADS'] = '1'
 from typing import Deque, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
-from builtin_interfaces.msg import Time
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -86,7 +85,7 @@ from vibration_shaping_ros.nodes.parameters import (
     sim_parameter_names,
     SimConfig,
 )
-from vibration_shaping_ros.nodes.trajectory_generator import run_node
+from vibration_shaping_ros.nodes.runtime import run_node, stamp_to_ns
 
 NODE_NAME = 'flexible_axis_sim'
 MAX_BURST = 100
@@ -512,11 +511,6 @@ class PlantStream:
 
 class SetpointRejected(ValueError):
     """A trajectory message the simulator refuses; the message says why."""
-
-
-def stamp_to_ns(stamp: Time) -> int:
-    """Convert a builtin_interfaces Time (or Duration) to integer nanoseconds."""
-    return int(stamp.sec) * _NS + int(stamp.nanosec)
 
 
 def _values(values: Sequence[float], count: int, field: str, index: int,

@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import gc
 import math
-import signal
 import sys
 import threading
 from time import monotonic
@@ -47,12 +46,8 @@ from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time as RosTime
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -67,6 +62,7 @@ from vibration_shaping_ros.nodes.parameters import (
     ParameterError,
     ParameterGuard,
 )
+from vibration_shaping_ros.nodes.runtime import run_node, seconds_to_duration, stamp_to_ns
 
 NODE_NAME = 'trajectory_generator'
 DIAGNOSTICS_PERIOD = 1.0  # s
@@ -98,12 +94,6 @@ PLANNED_TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIA
 
 class GoalRejected(ValueError):
     """A goal the node refuses; the message says why."""
-
-
-def seconds_to_duration(seconds: float) -> Duration:
-    """Convert non-negative float seconds to a builtin_interfaces Duration (to the ns)."""
-    nanoseconds = max(0, int(round(seconds * 1e9)))
-    return Duration(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
 def parse_goal(message: JointState, config: GeneratorConfig) -> Dict[str, float]:
@@ -245,7 +235,7 @@ class TrajectoryGenerator(Node):
 
     def stamp_time(self, stamp: Time) -> float:
         """Return the motion time (s) of a header stamp."""
-        return self.time_of(stamp.sec * 1_000_000_000 + stamp.nanosec)
+        return self.time_of(stamp_to_ns(stamp))
 
     def _now(self) -> float:
         return self.time_of(self.get_clock().now().nanoseconds)
@@ -630,71 +620,6 @@ class TrajectoryGenerator(Node):
         message.header.stamp = self.get_clock().now().to_msg()
         message.status = [status]
         self._diagnostics_pub.publish(message)
-
-
-def make_executor(context=None):
-    """Return an EventsExecutor where rclpy has one, else a SingleThreadedExecutor."""
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:  # pragma: no cover - older rclpy
-        return SingleThreadedExecutor(context=context)
-    return EventsExecutor(context=context)
-
-
-def spin_until(executor, stop: threading.Event, context=None, period: float = 0.1) -> None:
-    """
-    Spin `executor` until `stop` is set or the context shuts down.
-
-    A spin_once loop rather than executor.spin(): with the Jazzy PyPI wheels,
-    EventsExecutor.spin() runs a timer once and then stalls, while spin_once serves timers,
-    subscriptions and services at full rate.
-    """
-    context = context or rclpy.get_default_context()
-    while not stop.is_set() and context.ok():
-        executor.spin_once(timeout_sec=period)
-
-
-def run_node(node_factory, name: str, args: Optional[Sequence[str]] = None) -> int:
-    """
-    Create a node, spin it until SIGINT/SIGTERM, shut down cleanly; return the exit status.
-
-    A ParameterError from the factory is one FATAL log line naming the parameter, status 1.
-    Shared by the package's executables.
-    """
-    # Our handlers first: a signal during start-up then also ends in a clean exit.
-    stop = threading.Event()
-    previous = {signum: signal.signal(signum, lambda *_: stop.set())
-                for signum in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        return _run(node_factory, name, args, stop)
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-
-
-def _run(node_factory, name: str, args: Optional[Sequence[str]], stop: threading.Event) -> int:
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as error:  # bad --ros-args (unreadable params file ...)
-        print(f'{name}: cannot start: {error}', file=sys.stderr)
-        return 1
-    status = 0
-    node = None
-    try:
-        node = node_factory()
-        executor = make_executor()
-        executor.add_node(node)
-        spin_until(executor, stop)
-    except ParameterError as error:
-        get_logger(name).fatal(str(error))
-        status = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
 
 
 def _started_generator() -> TrajectoryGenerator:
