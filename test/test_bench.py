@@ -9,8 +9,8 @@ import math
 
 import pytest
 
-from vibration_shaping_ros import bench
 from vibration_shaping_ros.cli import main
+from vibration_shaping_ros.tools import bench
 
 
 def positive(value):

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from vibration_shaping_ros import benchmark
 from vibration_shaping_ros.cli import main
 from vibration_shaping_ros.core.flexible_axis import FlexibleAxis
 from vibration_shaping_ros.core.limits import Mode
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.metrics import residual_amplitude
+from vibration_shaping_ros.tools import benchmark
 
 
 @pytest.fixture(scope='module')

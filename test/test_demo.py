@@ -1,4 +1,4 @@
-"""Smoke test of the demo (scripts/demo.sh runs `python -m vibration_shaping_ros.demo`)."""
+"""Smoke test of the demo (scripts/demo.sh runs `python -m vibration_shaping_ros.tools.demo`)."""
 import os
 from pathlib import Path
 import signal
@@ -32,7 +32,7 @@ def test_demo_quick(tmp_path, ros_domain_id):
     pytest.importorskip('matplotlib')
     output = tmp_path / 'out'
     process = subprocess.Popen(
-        [sys.executable, '-m', 'vibration_shaping_ros.demo', '--quick', '--output-dir',
+        [sys.executable, '-m', 'vibration_shaping_ros.tools.demo', '--quick', '--output-dir',
          str(output), '--domain-id', str(ros_domain_id)],
         cwd=ROOT, env=demo_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
         text=True, start_new_session=True)

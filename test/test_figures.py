@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from vibration_shaping_ros import figures
 from vibration_shaping_ros.cli import main
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.smoothing import SmoothingFilter
+from vibration_shaping_ros.tools import figures
 
 PNG = b'\x89PNG\r\n\x1a\n'
 

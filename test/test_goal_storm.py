@@ -29,11 +29,11 @@ import pytest
 from rclpy.node import Node
 from test_trajectory_generator import Harness, TIGHT, unique_namespace
 from trajectory_msgs.msg import JointTrajectory
-from vibration_shaping_ros.bench import cpu_seconds
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.reference import ruckig_reference
 from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE, ShapedMotion
+from vibration_shaping_ros.tools.bench import cpu_seconds
 
 PUBLISHER = Path(__file__).resolve().parent / 'goal_storm_publisher.py'
 STORM_S = 10.0

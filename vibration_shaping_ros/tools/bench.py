@@ -28,6 +28,7 @@ cores); the generator process is always started with it.
 """
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 import importlib.metadata
 import json
@@ -41,15 +42,16 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, TextIO, Tuple
 
 import numpy as np
 
 from . import executables
-from .core.flexible_axis import FlexibleAxis
-from .core.limits import JointLimits, Mode
-from .core.methods import MotionPlanner
+from .arguments import UsageError
 from .executables import PACKAGE
+from ..core.flexible_axis import FlexibleAxis
+from ..core.limits import JointLimits, Mode
+from ..core.methods import MotionPlanner
 
 EXECUTABLE = 'trajectory_generator'
 NODE_NAME = 'trajectory_generator'
@@ -638,7 +640,7 @@ class RosBench:
         from sensor_msgs.msg import JointState
         from trajectory_msgs.msg import JointTrajectory
 
-        from .nodes.runtime import make_executor
+        from ..nodes.runtime import make_executor
 
         # An own domain, on this machine only: the benchmark publishes goals.
         domain = int(os.environ.get('VSR_BENCH_DOMAIN_ID', 0)) or random.SystemRandom().randint(
@@ -1095,3 +1097,31 @@ def write_report(report: Dict[str, Any], out, as_json: bool) -> None:
         out.write('\n')
     else:
         out.write(format_report(report))
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of `vibration-shaping bench`."""
+    parser.add_argument('--json', action='store_true', help='the figures as JSON')
+    parser.add_argument('--quick', action='store_true',
+                        help='short runs (a smoke test; --ros streams for 3 s)')
+    parser.add_argument('--ros', action='store_true',
+                        help='also benchmark the installed trajectory_generator over DDS')
+    parser.add_argument('--seconds', type=float, metavar='S',
+                        help='length of the --ros moving stream (default 30, --quick 3)')
+    parser.add_argument('--goals', type=int, metavar='N',
+                        help='goals of the --ros latency benchmark (default 50, --quick 10)')
+    parser.add_argument('--method', default=None,
+                        help='--ros node profile+shaper (default damped_jerk+zv)')
+
+
+def run_command(args: argparse.Namespace, out: TextIO) -> None:
+    """`bench`: timings of planning, sampling, replanning, the simulator (and the node)."""
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds >= 1.0):
+        raise UsageError(f'--seconds must be finite and >= 1, got {args.seconds}')
+    if args.goals is not None and args.goals < 1:
+        raise UsageError(f'--goals must be >= 1, got {args.goals}')
+    method = args.method or DEFAULT_ROS_METHOD
+    MotionPlanner.from_method(method, JointLimits(1.0, 1.0, 1.0), [Mode(1.0, 0.0)])
+    report = run(quick=args.quick, ros=args.ros, seconds=args.seconds, goals=args.goals,
+                 method=method, log=lambda text: sys.stderr.write(f'bench: {text}\n'))
+    write_report(report, out, args.json)

@@ -357,7 +357,7 @@ def _prepare_output(directory: Path) -> None:
     directory.mkdir(parents=True, exist_ok=True)
     ignore = directory / '.gitignore'
     if not ignore.exists():
-        ignore.write_text('# written by vibration_shaping_ros.demo\n*\n')
+        ignore.write_text('# written by vibration_shaping_ros.tools.demo\n*\n')
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -16,20 +16,24 @@ accident, which the case list avoids (ACCIDENT_RATIO).
 """
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 import json
 import math
 from pathlib import Path
+import sys
 import time
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, TextIO, Tuple
 
 import numpy as np
 
-from .core.auto import AutoPlanner
-from .core.flexible_axis import FlexibleAxis
-from .core.limits import JointLimits, Mode
-from .core.methods import MotionPlanner
-from .core.metrics import limits_ok, settle_time
+from .arguments import names, UsageError
+from .executables import config_path
+from ..core.auto import AutoPlanner
+from ..core.flexible_axis import FlexibleAxis
+from ..core.limits import JointLimits, Mode
+from ..core.methods import MotionPlanner, parse_method
+from ..core.metrics import limits_ok, settle_time
 
 DEFAULT_METHODS = ('ruckig', 'ruckig+zv', 'ruckig+mzv', 'ruckig+zvd', 'ruckig+ei',
                    'ruckig+2hump_ei', 'quintic+zvd', 'jerk_limited', 'damped_jerk',
@@ -91,14 +95,7 @@ class CaseList:
 
 def default_cases_path() -> Path:
     """Return the case list of the source tree, else of the installed package's share."""
-    source = Path(__file__).resolve().parent.parent / 'config' / CASES_FILE
-    if source.is_file():
-        return source
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        return Path(get_package_share_directory('vibration_shaping_ros')) / 'config' / CASES_FILE
-    except (ImportError, LookupError):
-        return source
+    return config_path(CASES_FILE)
 
 
 def load_cases(path: Optional[str] = None) -> CaseList:
@@ -294,3 +291,30 @@ def format_report(report: Dict[str, object]) -> str:
                        f'({fixed[best][key]:.3f})')
     out.append(f'Run time {report["elapsed_s"]:.1f} s.')
     return '\n'.join(out) + '\n'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of `vibration-shaping benchmark`."""
+    parser.add_argument('--json', action='store_true', help='the full report as JSON')
+    parser.add_argument('--cases', metavar='FILE',
+                        help='case list (YAML, or .json; default config/benchmark_cases.yaml)')
+    parser.add_argument('--methods', help='comma-separated methods (default: the usual set '
+                                          'and auto)')
+    parser.add_argument('--limit', type=int, metavar='N', help='run the first N cases only')
+
+
+def run_command(args: argparse.Namespace, out: TextIO) -> None:
+    """`benchmark`: settle ratios of every method on the case list, as tables or JSON."""
+    methods = names(args.methods) or list(DEFAULT_METHODS)
+    for method in methods:
+        if method not in ('auto', 'auto_shaped'):
+            parse_method(method)
+    if args.limit is not None and args.limit < 1:
+        raise UsageError(f'--limit must be >= 1, got {args.limit}')
+    report = run(load_cases(args.cases), methods, args.limit,
+                 log=lambda text: sys.stderr.write(f'benchmark: {text}\n'))
+    if args.json:
+        json.dump(report, out, indent=1)
+        out.write('\n')
+    else:
+        out.write(format_report(report))

@@ -1,5 +1,6 @@
-"""Find this package's installed executables exactly as `ros2 run` does."""
+"""Find this package's installed executables (exactly as `ros2 run` does) and config files."""
 import os
+from pathlib import Path
 
 PACKAGE = 'vibration_shaping_ros'
 
@@ -28,3 +29,20 @@ def find_executable(name: str, package: str = PACKAGE) -> str:
         raise LookupError(f'expected one executable {name} in {prefix}/lib/{package}, found '
                           f'{matches or "none"}')
     return matches[0]
+
+
+def config_path(name: str) -> Path:
+    """
+    Return config/`name` of the source tree, else of the installed package's share folder.
+
+    The source tree's copy wins so that a checkout runs with its own files; without either,
+    the source tree's path is returned (the caller reports it missing).
+    """
+    source = Path(__file__).resolve().parents[2] / 'config' / name
+    if source.is_file():
+        return source
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory(PACKAGE)) / 'config' / name
+    except (ImportError, LookupError):
+        return source

@@ -19,22 +19,24 @@ PNG files, drawn headless with matplotlib's Agg renderer (no pyplot, no display 
 """
 from __future__ import annotations
 
+import argparse
 from dataclasses import replace
 import math
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, TextIO, Tuple
 
 from matplotlib.figure import Figure
 import numpy as np
 
-from .core.auto import AutoPlanner
-from .core.flexible_axis import FlexibleAxis
-from .core.iir_filters import InverseModelFilter, NotchFilter
-from .core.limits import JointLimits, Mode
-from .core.methods import MotionPlanner
-from .core.metrics import residual_percent, settle_time, simulate_motion
-from .core.shapers import SHAPERS, zv
-from .core.smoothing import SmoothingFilter
+from .arguments import names
+from ..core.auto import AutoPlanner
+from ..core.flexible_axis import FlexibleAxis
+from ..core.iir_filters import InverseModelFilter, NotchFilter
+from ..core.limits import JointLimits, Mode
+from ..core.methods import MotionPlanner
+from ..core.metrics import residual_percent, settle_time, simulate_motion
+from ..core.shapers import SHAPERS, zv
+from ..core.smoothing import SmoothingFilter
 
 _OMEGA = np.linspace(1e-3, 8.0, 800)     # dimensionless frequency Omega = f T
 _TIME_SAMPLES = 4001
@@ -339,3 +341,16 @@ def write_figures(directory: str, names: Optional[Sequence[str]] = None) -> List
         FIGURES[name]().savefig(path)
         paths.append(path)
     return paths
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of `vibration-shaping figures`."""
+    parser.add_argument('--out', required=True, metavar='DIR', help='output directory')
+    parser.add_argument('--only', metavar='NAMES',
+                        help='comma-separated figure names (default: all)')
+
+
+def run_command(args: argparse.Namespace, out: TextIO) -> None:
+    """`figures`: write the PNG files and print their paths."""
+    for path in write_figures(args.out, names(args.only)):
+        out.write(f'{path}\n')

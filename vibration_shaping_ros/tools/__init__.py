@@ -1,0 +1,1 @@
+"""The `vibration-shaping` commands, one module each (cli.py dispatches), and their helpers."""

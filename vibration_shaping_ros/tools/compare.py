@@ -1,0 +1,79 @@
+"""
+`vibration-shaping compare`: settle time and residual vibration of several methods on one move.
+
+The plant may differ from the model the methods are planned with (--plant-mode).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Dict, List, Sequence, TextIO
+
+from .arguments import mode, names, UsageError
+from .plan import add_auto_arguments, add_move_arguments, check_auto_arguments, limits_of, \
+    make_planner
+from ..core.flexible_axis import FlexibleAxis
+from ..core.limits import JointLimits, Mode
+from ..core.methods import MotionPlanner, PROFILES
+from ..core.metrics import evaluate_motion
+
+DEFAULT_METHODS = PROFILES + ('ruckig+zv', 'ruckig+zvd', 'ruckig+ei', 'trapezoid+zv', 'auto')
+"""Methods `compare` runs when --methods is not given."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of `compare`."""
+    add_move_arguments(parser)
+    parser.add_argument('--plant-mode', type=mode, action='append', default=[],
+                        metavar='F:Z', help='true plant mode (default: the design modes)')
+    add_auto_arguments(parser)
+    parser.add_argument('--methods', default=','.join(DEFAULT_METHODS),
+                        help='comma-separated methods (default: all)')
+    parser.add_argument('--json', action='store_true', help='JSON list instead of a table')
+
+
+def compare_methods(methods: Sequence[str], start: float, goal: float, limits: JointLimits,
+                    modes: Sequence[Mode], plant_modes: Sequence[Mode],
+                    tolerance: float, uncertainty: float = 0.0) -> List[Dict[str, object]]:
+    """One row per method: the figures of `evaluate_motion` on the plant `plant_modes`."""
+    axis = FlexibleAxis.from_modes(plant_modes or modes)
+    reference = MotionPlanner('trapezoid', limits, tuple(modes)).plan(start, goal, 0.0)
+    rows = []
+    for method in methods:
+        planner = make_planner(method, limits, modes, tolerance, uncertainty)
+        motion = planner.plan(start, goal, 0.0)
+        report = evaluate_motion(axis, motion, tolerance, reference, limits)
+        rows.append({'method': method, 'description': planner.describe(motion),
+                     **vars(report)})
+    return rows
+
+
+def format_table(rows: Sequence[Dict[str, object]]) -> str:
+    """Return the rows of compare_methods as an aligned text table."""
+    columns = [('method', 'method', '{}'), ('duration_s', 'duration s', '{:.4f}'),
+               ('settle_time_s', 'settle s', '{:.4f}'), ('residual_m', 'residual m', '{:.3e}'),
+               ('residual_pct_E', 'resid E %', '{:.3f}'),
+               ('residual_pct_S', 'resid S %', '{:.3f}'),
+               ('peak_velocity', 'peak v', '{:.4g}'), ('peak_acceleration', 'peak a', '{:.4g}'),
+               ('peak_jerk', 'peak j', '{:.4g}'), ('limits_ok', 'limits', '{}')]
+    cells = [[title for _, title, _ in columns]]
+    for row in rows:
+        cells.append([template.format(row[key]) for key, _, template in columns])
+    widths = [max(len(line[i]) for line in cells) for i in range(len(columns))]
+    return '\n'.join('  '.join(cell.rjust(width) if i else cell.ljust(width)
+                               for i, (cell, width) in enumerate(zip(line, widths)))
+                     for line in cells) + '\n'
+
+
+def run_command(args: argparse.Namespace, out: TextIO) -> None:
+    """Print the table (or JSON) of every method's figures."""
+    check_auto_arguments(args)
+    if not args.mode:
+        raise UsageError('compare needs at least one --mode F:Z')
+    rows = compare_methods(names(args.methods), args.start, args.goal, limits_of(args),
+                           args.mode, args.plant_mode, args.tolerance, args.uncertainty)
+    if args.json:
+        json.dump(rows, out, indent=1)
+        out.write('\n')
+    else:
+        out.write(format_table(rows))
