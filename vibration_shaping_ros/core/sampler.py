@@ -20,15 +20,13 @@ from __future__ import annotations
 
 from bisect import bisect_right
 import math
-from typing import List, Optional, Tuple, TYPE_CHECKING
+from typing import List, Optional, Protocol, Tuple
 import weakref
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from .smoothing import MAX_ORDERS
-
-if TYPE_CHECKING:
-    from .shaped_motion import ShapedMotion
+from .smoothing import MAX_ORDERS, SmoothingFilter
 
 PHI_TERMS = 16
 """Terms of the phi_6 series: the first omitted one is below 2e-20 for |x| <= 1."""
@@ -45,6 +43,21 @@ Row = Tuple[float, float, float, float, float, float, float]
 _SCALE = np.array([1.0 / math.factorial(n) for n in range(MAX_ORDERS - 1)] + [1.0])
 
 
+class SampledMotion(Protocol):
+    """What the sampler needs of a motion (ShapedMotion has it; no import of it here)."""
+
+    smoothing: Optional[SmoothingFilter]
+    end_time: float
+    start_position: float
+    goal: float
+
+    def evaluate(self, times: ArrayLike, orders: int = 4) -> np.ndarray:
+        """Return derivatives 0..orders-1 at `times`, exact: shape (orders, n)."""
+
+    def event_times(self) -> np.ndarray:
+        """Return the instants where a derivative may jump, sorted."""
+
+
 def phi_3_to_6(x: float) -> Tuple[float, float, float, float]:
     """Return phi_3(x) .. phi_6(x) for |x| <= 1 (series + the exact recurrence)."""
     phi6 = 0.0
@@ -57,7 +70,7 @@ def phi_3_to_6(x: float) -> Tuple[float, float, float, float]:
 
 class MotionSampler:
     """
-    Position, velocity, acceleration and jerk of one ShapedMotion at one instant, exact.
+    Position, velocity, acceleration and jerk of one motion at one instant, exact.
 
     `MotionSampler.of(motion)` lays out the intervals (tens of microseconds); the Taylor data
     of an interval are computed on its first sample (one exact evaluation, tens of
@@ -66,7 +79,7 @@ class MotionSampler:
     rests at the start position before the first event and at the goal from `end_time` on.
     """
 
-    def __init__(self, motion: 'ShapedMotion', starts: List[float], centers: List[float],
+    def __init__(self, motion: SampledMotion, starts: List[float], centers: List[float],
                  rows: Optional[List[Optional[Row]]] = None) -> None:
         # A weak reference: the motion keeps its sampler (ShapedMotion.sampler), and a strong
         # one back would make every motion a reference cycle, freed only by the cyclic GC.
@@ -81,7 +94,7 @@ class MotionSampler:
         self.end_sample: Sample = (float(motion.goal), 0.0, 0.0, 0.0)
 
     @classmethod
-    def of(cls, motion: 'ShapedMotion') -> 'MotionSampler':
+    def of(cls, motion: SampledMotion) -> 'MotionSampler':
         """Lay out `motion`'s intervals: its event times, cut so that |s tau| <= 1."""
         decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
         events = motion.event_times()
@@ -92,7 +105,7 @@ class MotionSampler:
         centers = 0.5 * (starts + np.append(starts[1:], events[-1]))
         return cls(motion, starts.tolist(), centers.tolist())
 
-    def delayed(self, motion: 'ShapedMotion', delay: float) -> 'MotionSampler':
+    def delayed(self, motion: SampledMotion, delay: float) -> 'MotionSampler':
         """Return the sampler of `motion`, this sampler's motion started `delay` s later."""
         return MotionSampler(motion, [start + delay for start in self._starts],
                              [center + delay for center in self._centers], self._rows)
