@@ -381,13 +381,17 @@ class FlexibleAxis:
             data = np.column_stack([v[:-1], acc[:-1], p[1:] - p[:-1], v[1:], acc[1:]])
             keys = np.rint(steps * _KEY_SCALE).astype(np.int64)
             unique, first, index = np.unique(keys, return_index=True, return_inverse=True)
+            # The steps of each length, grouped by one stable sort (linear in the steps even
+            # when every length differs, as on a jittered time grid).
+            order = np.argsort(index, kind='stable')
+            bounds = np.searchsorted(index[order], np.arange(len(unique) + 1))
             phis = []
             forcing = np.empty((len(steps), self.order))
             for j, start in enumerate(first):
                 phi, gain = self.step_matrices(steps[start])
                 phis.append(phi)
-                mask = index == j
-                forcing[mask] = data[mask] @ gain.T
+                rows = order[bounds[j]:bounds[j + 1]]
+                forcing[rows] = data[rows] @ gain.T
             if len(unique) == 1:
                 phi = phis[0]
                 for i in range(len(steps)):
