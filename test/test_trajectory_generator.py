@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
+from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.nodes.parameters import ParameterError
 from vibration_shaping_ros.nodes.runtime import make_executor
 from vibration_shaping_ros.nodes.trajectory_generator import (
@@ -69,8 +70,11 @@ class Harness:
                                        self.plans.append, PLANNED_TRAJECTORY_QOS)
         self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
         self.goal_pub = self.probe.create_publisher(JointState, 'trajectory_generator/goal', 10)
+        self.excitation_pub = self.probe.create_publisher(
+            JointState, 'trajectory_generator/excitation_goal', 10)
         self._spinner = SpinThread(context, node, self.probe)
         assert self.wait_for(lambda: self.goal_pub.get_subscription_count() > 0
+                             and self.excitation_pub.get_subscription_count() > 0
                              and self.setpoints), 'no discovery'
 
     def _on_diagnostics(self, message):
@@ -82,14 +86,15 @@ class Harness:
     def wait_for(self, predicate, timeout=10.0):
         return wait_for(predicate, timeout)
 
-    def send(self, names, positions):
+    def send(self, names, positions, excitation=False):
         """Publish a goal; return the count of accepted and rejected goals before it."""
         before = (self.node._goals_accepted, self.node._goals_rejected)
-        self.goal_pub.publish(JointState(name=list(names), position=[float(p) for p in positions]))
+        publisher = self.excitation_pub if excitation else self.goal_pub
+        publisher.publish(JointState(name=list(names), position=[float(p) for p in positions]))
         return before
 
-    def send_and_wait(self, names, positions, accepted=True):
-        done_a, done_r = self.send(names, positions)
+    def send_and_wait(self, names, positions, accepted=True, excitation=False):
+        done_a, done_r = self.send(names, positions, excitation)
         if accepted:
             ok = self.wait_for(lambda: self.node._goals_accepted > done_a)
         else:
@@ -463,6 +468,45 @@ def test_parameter_change_waits_for_the_next_goal_from_rest(harness):
     harness.send_and_wait(['elbow'], [-0.5])  # from rest: the new parameters
     assert node.motions['elbow'].smoothing is None
     assert node.motions['elbow'].planner.family == 'ruckig'
+
+
+def test_excitation_goal_is_unshaped_once_and_only_from_rest(harness):
+    node = harness.node
+    synchronized = node.set_parameters([Parameter('synchronize_joints', value=True)])[0]
+    assert synchronized.successful, synchronized.reason
+    start = node._now()
+    harness.send_and_wait(['shoulder_lift', 'elbow'], [0.8, -0.6], excitation=True)
+    motions = node.motions
+    for name, goal in (('shoulder_lift', 0.8), ('elbow', -0.6)):
+        # exactly the time-optimal ruckig motion within the joint's limits, not synchronised
+        limits = node.config.joint(name).limits
+        expected = MotionPlanner('ruckig', limits).plan(0.0, goal, motions[name].start_time)
+        motion = motions[name]
+        assert motion.smoothing is None and len(motion.shaper.times) == 1
+        assert motion.duration == pytest.approx(expected.duration, abs=1e-9)
+        times = np.linspace(motion.start_time, motion.end_time, 201)
+        assert np.allclose(motion.evaluate(times)[:3], expected.evaluate(times)[:3],
+                           rtol=0.0, atol=TIGHT)
+    assert abs(motions['shoulder_lift'].end_time - motions['elbow'].end_time) > 0.05
+    # a joint that moves refuses an excitation goal, the whole goal; its motion goes on
+    elbow = motions['elbow']
+    assert harness.wait_for(lambda: harness.last_stamp_time() > elbow.start_time + 0.1
+                            and not node._planning)
+    assert node._now() < elbow.end_time - 0.1, 'too late for the test: elbow stopped'
+    harness.send_and_wait(['elbow', 'wrist'], [0.3, 0.3], accepted=False, excitation=True)
+    assert 'excitation goal: shoulder_lift' not in node._last_rejection
+    assert 'elbow not at rest' in node._last_rejection, node._last_rejection
+    assert node.motions['elbow'] is motions['elbow']
+    assert node.motions['wrist'].end_time < start  # wrist was not planned either
+    assert harness.wait_for(lambda: harness.last_stamp_time() > max(
+        m.end_time for m in motions.values()) + 0.05, timeout=10.0)
+    rows = _stream(harness, since=start)
+    _check_stream_matches(rows, motions)
+    # the next goal from rest is planned with the parameters again: damped_jerk + zv
+    harness.send_and_wait(['shoulder_lift'], [0.0])
+    assert node.motions['shoulder_lift'].smoothing is not None  # the first mode
+    assert len(node.motions['shoulder_lift'].shaper.times) == 2  # zv: the second mode
+    assert node.config.profile == 'damped_jerk' and node.config.shaper == 'zv'
 
 
 def test_synchronized_joints_arrive_together_and_the_stream_follows(harness):

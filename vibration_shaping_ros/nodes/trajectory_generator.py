@@ -3,6 +3,9 @@ trajectory_generator: goals in, shaped setpoints out.
 
 Topics (names relative to the node's namespace):
   ~/goal               sensor_msgs/JointState in: target positions (a subset of the joints)
+  ~/excitation_goal    sensor_msgs/JointState in: like ~/goal, for joints at rest only, each
+                       planned once unshaped and time-optimal (see below); used to identify
+                       the modes (`vibration-shaping tune`)
   joint_trajectory     trajectory_msgs/JointTrajectory out: one point per tick at rate_hz,
                        the planned motion sampled at header.stamp (time_from_start 0)
   ~/planned_trajectory trajectory_msgs/JointTrajectory out (transient local, depth 1): the
@@ -19,6 +22,14 @@ a batch planned from rest are stretched to end together); a goal for a moving jo
 motion (same filter chain, so the stream stays continuous and the cancelled modes stay
 cancelled) from the instant the new plan takes over; new parameters therefore apply to a
 joint's next goal from rest.
+
+Excitation goals (~/excitation_goal) excite the modes as much as the limits allow, to measure
+them: each joint of the goal is planned with a plain ruckig profile within its limits (no
+smoothing, no shaper, not synchronised with other joints), whatever the profile and shaper
+parameters say; its next goal is planned as usual again. Only joints at rest take one: a joint
+that moves, or has a goal waiting to be planned, refuses the whole excitation goal with a
+reason (log, /diagnostics, goals_rejected). A goal sent during an excitation replans it as any
+motion is replanned (its filter chain: none).
 
 Goals are coalesced: the goal callback only validates a goal (cheap) and stores it as the
 pending goal of its joints (the latest goal of a joint wins). A planner thread plans whatever
@@ -41,7 +52,7 @@ import sys
 import threading
 from time import monotonic
 import traceback
-from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Callable, Collection, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -52,6 +63,7 @@ from rclpy.time import Time as RosTime
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.shaped_motion import synchronized
 from vibration_shaping_ros.nodes.parameters import (
     declare_generator_parameters,
@@ -170,6 +182,8 @@ class TrajectoryGenerator(Node):
         self._motion_generation = {name: self._generation for name in self._names}
         self._reported_stale = -1
         self._pending: Dict[str, Tuple[float, int]] = {}  # joint -> (position, goal serial)
+        self._planning: Tuple[str, ...] = ()  # joints of the batch the planner works on
+        self._excitations: Dict[str, int] = {}  # joint -> serial of its excitation goal
         self._pending_goals = 0  # valid goals received since the planner last took them
         self._goal_serial = 0
         self._last_sample = -math.inf  # the latest instant the stream sampled
@@ -200,6 +214,8 @@ class TrajectoryGenerator(Node):
                                                   PLANNED_TRAJECTORY_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._goal_sub = self.create_subscription(JointState, '~/goal', self._on_goal, 10)
+        self._excitation_sub = self.create_subscription(JointState, '~/excitation_goal',
+                                                        self._on_excitation_goal, 10)
         self._timer = self.create_timer(1.0 / self._config.rate_hz, self._on_tick)
         self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self._diagnostics_due_timer = self.create_timer(DIAGNOSTICS_MIN_INTERVAL,
@@ -289,6 +305,28 @@ class TrajectoryGenerator(Node):
             self._pending_goals += 1
             self._goal_ready.notify()
 
+    def _on_excitation_goal(self, message: JointState) -> None:
+        """Validate an excitation goal (joints at rest only) and make it pending, unshaped."""
+        try:
+            goal = parse_goal(message, self._config)
+        except GoalRejected as error:
+            self._reject(f'excitation goal: {error}')
+            return
+        now = self._now()
+        with self._goal_ready:
+            busy = [name for name in goal if name in self._pending or name in self._planning
+                    or now < self._schedules[name][-1].end_time]
+            if not busy:
+                self._goal_serial += 1
+                for name, position in goal.items():
+                    self._pending[name] = (position, self._goal_serial)
+                    self._excitations[name] = self._goal_serial
+                self._pending_goals += 1
+                self._goal_ready.notify()
+        if busy:
+            self._reject(f'excitation goal: {", ".join(busy)} not at rest (an excitation '
+                         'starts from rest only)')
+
     def _planner_loop(self) -> None:
         """Plan the pending goals, one batch at a time, until the node is destroyed."""
         while True:
@@ -306,6 +344,7 @@ class TrajectoryGenerator(Node):
                 else:
                     pending, self._pending = self._pending, {}
                     count, self._pending_goals = self._pending_goals, 0
+                    self._planning = tuple(pending)
             if pending is None:
                 self._publish_planned(self.get_clock().now())
                 continue
@@ -319,6 +358,8 @@ class TrajectoryGenerator(Node):
                 planning = monotonic() - began
                 self._reject('internal error while planning', count)
                 self.get_logger().error(f'planning failed:\n{traceback.format_exc()}')
+            with self._lock:
+                self._planning = ()
             # (the rest follows the planning time: building ~/planned_trajectory yields to goals)
             self._stopped.wait(min(PLANNING_REST_MAX, PLANNING_REST * planning))
 
@@ -368,8 +409,11 @@ class TrajectoryGenerator(Node):
         with self._lock:
             bases = {name: self._schedules[name][-1] for name in goal}
             lookahead = self._lookahead
+            excited = {name for name, (_, serial) in pending.items()
+                       if self._excitations.get(name) == serial}
         try:
-            motions, fresh, failed = self._plan(goal, bases, start, start + lookahead, config)
+            motions, fresh, failed = self._plan(goal, bases, start, start + lookahead, config,
+                                                excited)
         except GoalRejected as error:
             self._reject(str(error), len(serials), superseded=count - len(serials))
             return None
@@ -407,6 +451,7 @@ class TrajectoryGenerator(Node):
                                                      LOOKAHEAD_DECAY * lookahead,
                                                      LOOKAHEAD_FACTOR * elapsed))
             for name, motion in motions.items():
+                self._excitations.pop(name, None)  # done, or superseded by this goal
                 schedule = self._schedules[name]
                 if name in fresh:
                     # At rest, it starts when its plan is ready: no part of it is skipped.
@@ -426,7 +471,9 @@ class TrajectoryGenerator(Node):
             schedules = {name: list(schedule) for name, schedule in self._schedules.items()}
             self._diagnostics_due = True
         self.get_logger().info(
-            'goal ' + ', '.join(f'{name}={goal[name]:.6g}' for name in motions)
+            'goal ' + ', '.join(f'{name}={goal[name]:.6g}'
+                                + (' (excitation, unshaped)' if name in excited else '')
+                                for name in motions)
             + f': {self._planned_duration:.3f} s'
             + (f' ({count - len(serials)} goal(s) superseded)' if count > len(serials) else ''),
             throttle_duration_sec=GOAL_LOG_THROTTLE)
@@ -439,14 +486,16 @@ class TrajectoryGenerator(Node):
         return None
 
     def _plan(self, goal: Mapping[str, float], bases: Mapping[str, object], now: float,
-              replan_at: float, config: GeneratorConfig
+              replan_at: float, config: GeneratorConfig, excited: Collection[str] = ()
               ) -> Tuple[Dict[str, object], List[str], Dict[str, str]]:
         """
         Plan the joints of `goal`: new motions, joints planned from rest, failed replans.
 
         A joint at rest at `now` is planned from rest at `now` (the caller delays it to the
         instant its plan is ready; with synchronize_joints, the joints planned from rest end
-        together); a moving one is replanned from `replan_at`. A failed plan
+        together); a moving one is replanned from `replan_at`. The joints in `excited` (at
+        rest: the excitation goal's check) are planned unshaped, ruckig within their limits,
+        and never synchronised. A failed plan
         from rest rejects the goal (GoalRejected); a failed replan (joint -> why) is left to a
         later batch: in exact arithmetic the core always finds one, at the latest from rest,
         but far from t = 0 its limit checks can fail by rounding. The caller commits the
@@ -459,8 +508,10 @@ class TrajectoryGenerator(Node):
         for name, position in goal.items():
             motion = bases[name]
             if now >= motion.end_time:
+                planner = (MotionPlanner('ruckig', config.joint(name).limits)
+                           if name in excited else config.planners[name])
                 try:
-                    motions[name] = config.planners[name].plan(motion.goal, position, now)
+                    motions[name] = planner.plan(motion.goal, position, now)
                 except (ValueError, RuntimeError) as error:
                     raise GoalRejected(f'{name}: cannot plan to {position:.6g}: '
                                        f'{error}') from None
@@ -473,9 +524,10 @@ class TrajectoryGenerator(Node):
                 continue
             if self._motion_generation[name] != self._generation:
                 stale.append(name)
-        if config.synchronize_joints and len(fresh) > 1:
+        together = [name for name in fresh if name not in excited]
+        if config.synchronize_joints and len(together) > 1:
             # from rest together: they all end with the slowest (and start together later)
-            motions.update(zip(fresh, synchronized([motions[name] for name in fresh])))
+            motions.update(zip(together, synchronized([motions[name] for name in together])))
         self._motion_generation.update({name: self._generation for name in fresh})
         if stale and self._reported_stale != self._generation:
             self._reported_stale = self._generation
