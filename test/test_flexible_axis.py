@@ -325,6 +325,31 @@ def test_free_decay_peaks_lie_on_the_envelope():
     assert wd > 0
 
 
+@pytest.mark.parametrize('axis', [
+    FlexibleAxis.from_modes([Mode(3.0, 0.05), Mode(11.0, 0.02)], participation=[1.0, 0.4]),
+    FlexibleAxis.from_mass_chain([2.0, 0.5], [800.0, 300.0], [1.0, 0.2]),
+], ids=['modes', 'mass_chain'])
+def test_load_acceleration_is_the_derivative_of_the_load_velocity(axis):
+    """q1'' = q0'' + e'' from the state equals a central difference of q0' + e' (exact sim)."""
+    delta = 1e-5
+    centres = np.linspace(0.013, 0.987, 40)  # during the move and shortly after
+    times = np.sort(np.concatenate([[0.0], centres - delta, centres, centres + delta, [1.3]]))
+    p, v, a = quintic(times, 0.0, 0.6, 0.8)
+    result = axis.simulate(times, p, v, a, keep_states=True)
+    load_velocity = v + result.deflection_rate
+    at = np.searchsorted(times, centres)
+    finite = (load_velocity[at + 1] - load_velocity[at - 1]) / (2 * delta)
+    exact = a[at] + axis.deflection_acceleration(result.states[at], a[at])
+    scale = np.max(np.abs(exact))
+    assert scale > 1.0
+    np.testing.assert_allclose(exact, finite, rtol=0, atol=1e-6 * scale)
+    # one state at a time gives the same, and e'' = C_d A x + C_d B q0''
+    row, feedthrough = axis.c_acceleration
+    single = axis.deflection_acceleration(result.states[at[5]], a[at[5]])
+    assert single == pytest.approx(row @ result.states[at[5]] + feedthrough * a[at[5]],
+                                   rel=1e-12)
+
+
 def test_validation():
     with pytest.raises(ValueError):
         FlexibleAxis.from_mass_chain([1.0], [100.0], [100.0])   # overdamped

@@ -27,6 +27,7 @@ import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from scipy.interpolate import BPoly
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from vibration_shaping_ros.core import metrics
 from vibration_shaping_ros.core.flexible_axis import FlexibleAxis
@@ -119,8 +120,8 @@ def segment_samples(points, joint, order):
     return samples
 
 
-def predicted_deflection(axis, points, joint, stamps_ns, order='quintic'):
-    """Deflection at stamps_ns of `axis` driven through `points`, from the core alone."""
+def predicted_states(axis, points, joint, stamps_ns, order='quintic'):
+    """States at stamps_ns of `axis` driven through `points`, from the core alone."""
     rel = np.array([p.time_ns - points[0].time_ns for p in points]) / NS
     if order == 'quintic':
         result = axis.simulate(rel, [p.positions[joint] for p in points],
@@ -145,8 +146,29 @@ def predicted_deflection(axis, points, joint, stamps_ns, order='quintic'):
         i = min(max(i, 0), len(samples) - 1)
         h, s0, s1 = samples[i]
         tau = (stamp - points[i].time_ns) / NS
-        out.append(float(axis.deflection(axis.state_within(states[i], h, s0, s1, tau))))
+        out.append(axis.state_within(states[i], h, s0, s1, tau))
     return np.array(out)
+
+
+def predicted_deflection(axis, points, joint, stamps_ns, order='quintic'):
+    """Deflection at stamps_ns of `axis` driven through `points`, from the core alone."""
+    return axis.deflection(predicted_states(axis, points, joint, stamps_ns, order))
+
+
+def predicted_load_acceleration(axis, points, joint, stamps_ns):
+    """
+    Load acceleration q1'' at stamps_ns through quintic `points` (axis None: a rigid joint).
+
+    The actuator is the quintic Hermite interpolant built by scipy (BPoly.from_derivatives).
+    """
+    knots = np.array([p.time_ns - points[0].time_ns for p in points]) / NS
+    actuator = BPoly.from_derivatives(knots, [[p.positions[joint], p.velocities[joint],
+                                               p.accelerations[joint]] for p in points])
+    acceleration = actuator.derivative(2)((np.asarray(stamps_ns) - points[0].time_ns) / NS)
+    if axis is None:
+        return acceleration
+    states = predicted_states(axis, points, joint, stamps_ns)
+    return acceleration + axis.deflection_acceleration(states, acceleration)
 
 
 class Shifted:
@@ -198,6 +220,25 @@ def test_stream_is_exact_for_each_interpolation(order):
         expected = predicted_deflection(axis, points, joint, stamps, order)
         assert np.max(np.abs(expected)) > 1e-3  # a real vibration
         np.testing.assert_allclose(simulated, expected, rtol=0, atol=EXACT)
+
+
+def test_stream_load_acceleration_is_exact():
+    """q1'' of every joint (a rigid one too) is the core's, and the derivative of q1'."""
+    axes = plant_axes()[:3] + [None]
+    moves = motions([0.2, -0.1, 0.0, 0.3], [1.0, 0.7, -1.2, 1.8], 0.05)
+    points = setpoints_of(moves, knot_times_ns(700), 1_700_000_000 * NS + 123_456_789)
+    outputs = run_stream(PlantStream(axes, MS, 10 * MS, 500 * MS), points)
+    stamps = np.array([o.time_ns for o in outputs])
+    for joint, axis in enumerate(axes):
+        simulated = np.array([o.load_accelerations[joint] for o in outputs])
+        expected = predicted_load_acceleration(axis, points, joint, stamps)
+        peak = np.max(np.abs(expected))
+        assert peak > 1.0
+        np.testing.assert_allclose(simulated, expected, rtol=0, atol=1e-9 * peak)
+        # the central difference of the load velocity (1 ms apart) agrees to its own error
+        velocity = np.array([o.velocities[joint] + o.deflection_rates[joint] for o in outputs])
+        finite = (velocity[2:] - velocity[:-2]) / (2e-3)
+        assert np.max(np.abs(finite - simulated[1:-1])) < 0.01 * peak
 
 
 def test_stream_matches_the_continuous_motion():
@@ -399,7 +440,11 @@ def test_sim_parameters_refused(case):
 
 
 @pytest.mark.parametrize('key,value', [('rate_hz', 0.0), ('rate_hz', math.inf),
-                                       ('delay_s', -0.1), ('gap_timeout_s', 0.0)])
+                                       ('delay_s', -0.1), ('gap_timeout_s', 0.0),
+                                       ('measurement_noise', -1e-3),
+                                       ('measurement_noise', math.nan),
+                                       ('acceleration_noise', -1.0), ('noise_seed', -1),
+                                       ('noise_seed', 1.5)])
 def test_sim_timing_parameters_refused(key, value):
     values = sim_values()
     values[key] = value
@@ -435,6 +480,7 @@ class Harness:
     def __init__(self, context, *nodes, states=True):
         self.probe = Node('sim_probe', context=context)
         self.deflection, self.joint_states, self.load, self.setpoints = [], [], [], []
+        self.acceleration = []
         self.probe.create_subscription(JointState, '/flexible_axis_sim/deflection',
                                        self.deflection.append, 2000)
         if states:  # the actuator and the load too (3 kHz of callbacks more)
@@ -442,6 +488,8 @@ class Harness:
                                            self.joint_states.append, 2000)
             self.probe.create_subscription(JointState, '/flexible_axis_sim/load_state',
                                            self.load.append, 2000)
+            self.probe.create_subscription(JointState, '/flexible_axis_sim/load_acceleration',
+                                           self.acceleration.append, 2000)
         self.probe.create_subscription(JointTrajectory, '/joint_trajectory',
                                        self.setpoints.append, 2000)
         self.setpoint_pub = self.probe.create_publisher(JointTrajectory, '/joint_trajectory',
@@ -547,6 +595,63 @@ def test_node_deflection_matches_the_offline_prediction(rclpy_context):
         load_rate = np.array([m.velocity[joint] for m in harness.load])
         actuator_rate = np.array([m.velocity[joint] for m in harness.joint_states])
         np.testing.assert_allclose(load_rate, actuator_rate + rates, rtol=0, atol=1e-14)
+
+
+def test_node_measurement_noise_and_load_acceleration(rclpy_context):
+    """The published deflection and load acceleration are exact plus the seeded noise asked."""
+    noise, acceleration_noise, seed = 2e-4, 0.05, 7
+    sim = sim_node(rclpy_context, CONFIG, '-p', f'flexible_axis_sim:measurement_noise:={noise}',
+                   '-p', f'flexible_axis_sim:acceleration_noise:={acceleration_noise}',
+                   '-p', f'flexible_axis_sim:noise_seed:={seed}')
+    harness = Harness(rclpy_context, sim)
+    try:
+        assert harness.wait_for(lambda: harness.setpoint_pub.get_subscription_count() > 1)
+        moves = motions([0.1, -0.2, 0.3, 0.0], [0.9, 0.5, -0.6, 1.4], 0.1)
+        times = knot_times_ns(600)
+        origin = harness.now_ns() - 1300 * MS  # the whole move at once, in the past
+        points = setpoints_of(moves, times, origin)
+        message = JointTrajectory(joint_names=NAMES)
+        message.header.stamp = Time(sec=origin // NS, nanosec=origin % NS)
+        message.points = [JointTrajectoryPoint(
+            positions=p.positions.tolist(), velocities=p.velocities.tolist(),
+            accelerations=p.accelerations.tolist(),
+            time_from_start=Duration(sec=int(t // NS), nanosec=int(t % NS)))
+            for p, t in zip(points, times)]
+        harness.setpoint_pub.publish(message)
+        last_instant = points[-1].time_ns // MS * MS
+        assert harness.wait_for(lambda: len(harness.acceleration) > 0 and stamps_ns(
+            harness.acceleration[-1:])[0] >= last_instant, 20.0)
+    finally:
+        harness.close()
+    stamps = stamps_ns(harness.deflection)
+    count = int(np.searchsorted(stamps, last_instant, 'right'))
+    stamps = stamps[:count]
+    assert np.array_equal(stamps, stamps_ns(harness.acceleration)[:count])
+    assert np.all(np.diff(stamps) == MS)
+    axes = plant_axes()
+    deflection = np.array([m.position for m in harness.deflection[:count]])
+    acceleration = np.array([m.position for m in harness.acceleration[:count]])
+    exact_deflection = np.column_stack([predicted_deflection(axis, points, j, stamps)
+                                        for j, axis in enumerate(axes)])
+    exact_acceleration = np.column_stack([predicted_load_acceleration(axis, points, j, stamps)
+                                          for j, axis in enumerate(axes)])
+    generators = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2)]
+    for measured, exact, std, generator in ((deflection, exact_deflection, noise, generators[0]),
+                                            (acceleration, exact_acceleration,
+                                             acceleration_noise, generators[1])):
+        residual = measured - exact
+        assert np.std(residual) == pytest.approx(std, rel=0.05)  # 2400 draws: ~1.5 % error
+        assert abs(np.mean(residual)) < 4 * std / math.sqrt(residual.size)
+        assert np.max(np.abs(exact)) > 10 * std  # a signal well above the noise
+        # seeded: one draw per joint and message, from its own generator
+        np.testing.assert_allclose(residual, std * generator.standard_normal(residual.shape),
+                                   rtol=0, atol=1e-9 * np.max(np.abs(exact)))
+    # the deflection rate, the actuator and the load states stay exact
+    rates = np.array([m.velocity for m in harness.deflection[:count]])
+    load = np.array([m.position for m in harness.load[:count]])
+    actuator = np.array([m.position for m in harness.joint_states[:count]])
+    np.testing.assert_allclose(load - actuator, exact_deflection, rtol=0, atol=EXACT)
+    assert np.all(np.isfinite(rates))
 
 
 def test_node_with_the_trajectory_generator(rclpy_context):

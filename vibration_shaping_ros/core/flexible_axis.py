@@ -297,6 +297,16 @@ class FlexibleAxis:
         """Damped angular frequencies wd_k (rad/s) of the modes."""
         return self._damped.copy()
 
+    @property
+    def c_acceleration(self) -> Tuple[np.ndarray, float]:
+        """
+        Output row C_dd (n,) and feedthrough D_dd of e'' = C_dd x + D_dd q0'' (exact).
+
+        From e' = C_d x and x' = A x + B q0'': C_dd = C_d A, D_dd = C_d B (-sum of the
+        participations for the modal form, -1 for a mass chain).
+        """
+        return self._c_rate @ self._a, float(self._c_rate @ self._b)
+
     def zero_state(self) -> np.ndarray:
         """State at rest with no deflection."""
         return np.zeros(self.order)
@@ -308,6 +318,18 @@ class FlexibleAxis:
     def deflection_rate(self, state: ArrayLike) -> np.ndarray:
         """Deflection rate e' = C_d x (unit/s) of one state or of many."""
         return np.asarray(state, dtype=float) @ self._c_rate
+
+    def deflection_acceleration(self, state: ArrayLike,
+                                actuator_acceleration: ArrayLike) -> np.ndarray:
+        """
+        Deflection acceleration e'' (unit/s^2) of one state (n,) or many (m, n), exact.
+
+        `actuator_acceleration` is q0'' at the same instant(s); the load's acceleration is
+        q1'' = q0'' + e''.
+        """
+        row, feedthrough = self.c_acceleration
+        return (np.asarray(state, dtype=float) @ row
+                + feedthrough * np.asarray(actuator_acceleration, dtype=float))
 
     # ----------------------------------------------------------------- exact step
     def _augmented(self, h: float) -> np.ndarray:

@@ -9,6 +9,15 @@ Topics (names relative to the node's namespace):
                     joint's unit), velocity = e' (unit/s)
   joint_states      sensor_msgs/JointState out: actuator position and velocity
   ~/load_state      sensor_msgs/JointState out: load position (actuator + e) and velocity
+  ~/load_acceleration
+                    sensor_msgs/JointState out: position = the load's acceleration
+                    q1'' = q0'' + e'' of each joint (joint unit/s^2; velocity and effort
+                    empty): what an accelerometer or IMU on the link measures, expressed in
+                    the joint's coordinate (a linear accelerometer at radius r reads r q1''
+                    tangentially). A JointState, and not a sensor_msgs/Imu, because the
+                    signal is one scalar per joint in the joint's unit, like the deflection:
+                    tools read both the same way (`vibration-shaping identify --topic
+                    /flexible_axis_sim/load_acceleration --signal acceleration`).
 
 Actuator motion. Each point is placed at header.stamp + time_from_start (a zero header.stamp
 means the arrival time, as for a joint_trajectory_controller), never at its arrival time. Between
@@ -35,6 +44,19 @@ less than one output period, and one state is published per tick; header.stamp i
 instant whose state the message carries. Late setpoints stall the output, which then catches up
 (at most MAX_BURST states per tick); once the backlog exceeds MAX_BACKLOG_S, all but the latest
 MAX_BURST instants of it are skipped.
+
+Load acceleration. q1'' = q0'' + e'' with e'' = C_d A x + C_d B q0'' (core
+FlexibleAxis.c_acceleration), from the exact state and the actuator acceleration of the
+interpolated setpoints at that instant: exact, never a difference of velocities. Where the
+actuator acceleration jumps (cubic or linear interpolation, a stop after a gap), it is the value
+of the segment that ends at that instant (a linear segment's velocity impulses are not in it).
+
+Measurement noise. `measurement_noise` (joint unit) and `acceleration_noise` (joint unit/s^2)
+are the standard deviations of white Gaussian noise added to the published deflection
+(~/deflection position) and load acceleration (~/load_acceleration position), one independent
+draw per joint and message, from generators seeded by `noise_seed` (one stream each: the same
+seed and setpoints give the same noise). The simulation itself, the deflection rate, the
+actuator and load states stay exact. Both default to 0 (no noise).
 
 Gaps. When no setpoint arrives for gap_timeout_s past the latest one, the actuator is taken to
 rest at the latest setpoint's position from that setpoint's instant on; had it been moving, it
@@ -222,6 +244,8 @@ class PlantBank:
         self._b = np.zeros(n)
         self._c = np.zeros((count, n))
         self._c_rate = np.zeros((count, n))
+        self._c_acceleration = np.zeros((count, n))
+        self._feedthrough = np.zeros(count)  # of q0'' into each joint's e''
         self._rows = np.zeros(n, dtype=int)
         self._axis: Optional[FlexibleAxis] = None
         self._fused: 'OrderedDict[float, np.ndarray]' = OrderedDict()
@@ -238,6 +262,7 @@ class PlantBank:
             self._b[rows] = plant.b
             self._c[joint, rows] = plant.c
             self._c_rate[joint, rows] = plant.c_rate
+            self._c_acceleration[joint, rows], self._feedthrough[joint] = plant.c_acceleration
             self._rows[rows] = joint
         self._axis = FlexibleAxis(a, self._b, self._c.sum(axis=0), self._c_rate.sum(axis=0))
 
@@ -306,15 +331,25 @@ class PlantBank:
         """Return the deflection e and its rate e' of every joint (0 for a rigid joint)."""
         return self._c @ self._x, self._c_rate @ self._x
 
+    def load_accelerations(self, actuator_accelerations: np.ndarray) -> np.ndarray:
+        """
+        Return each joint's load acceleration q1'' = q0'' + e'' (exact, core FlexibleAxis).
+
+        `actuator_accelerations` is q0'' of every joint at the instant of the current state.
+        """
+        return (actuator_accelerations * (1.0 + self._feedthrough)
+                + self._c_acceleration @ self._x)
+
 
 class Output(NamedTuple):
-    """The published state of one instant: actuator p, v and deflection e, e' per joint."""
+    """The state of one instant: actuator p, v, deflection e, e', load acceleration per joint."""
 
     time_ns: int
     positions: np.ndarray
     velocities: np.ndarray
     deflections: np.ndarray
     deflection_rates: np.ndarray
+    load_accelerations: np.ndarray
 
 
 class PlantStream:
@@ -465,7 +500,8 @@ class PlantStream:
     def _output(self, time_ns: int) -> Output:
         deflections, rates = self._bank.deflections()
         sample = self._sample
-        return Output(time_ns, sample.p.copy(), sample.v.copy(), deflections, rates)
+        return Output(time_ns, sample.p.copy(), sample.v.copy(), deflections, rates,
+                      self._bank.load_accelerations(sample.a))
 
     def _grid_floor(self, time_ns: int) -> int:
         return (time_ns // self._period) * self._period
@@ -603,6 +639,7 @@ class FlexibleAxisSim(Node):
             self.destroy_node()
             raise
         self._names: Tuple[str, ...] = tuple(names)
+        self._joint_count = len(names)
         self._parser = TrajectoryParser(names)
         ParameterGuard(self, sim_parameter_names(names), sim_config_from_values,
                        self._apply_config)
@@ -618,10 +655,15 @@ class FlexibleAxisSim(Node):
         self._deflection_pub = self.create_publisher(JointState, '~/deflection', QUEUE_DEPTH)
         self._joint_state_pub = self.create_publisher(JointState, 'joint_states', QUEUE_DEPTH)
         self._load_pub = self.create_publisher(JointState, '~/load_state', QUEUE_DEPTH)
+        self._acceleration_pub = self.create_publisher(JointState, '~/load_acceleration',
+                                                       QUEUE_DEPTH)
+        deflection_seed, acceleration_seed = np.random.SeedSequence(config.noise_seed).spawn(2)
+        self._deflection_noise = np.random.default_rng(deflection_seed)
+        self._acceleration_noise = np.random.default_rng(acceleration_seed)
         self._subscription = self.create_subscription(JointTrajectory, 'joint_trajectory',
                                                       self._on_trajectory,
                                                       SETPOINT_QUEUE_DEPTH)
-        self._messages = tuple(JointState(name=list(names)) for _ in range(3))
+        self._messages = tuple(JointState(name=list(names)) for _ in range(4))
         self._timer = self.create_timer(1.0 / config.rate_hz, self._on_tick)
         self.get_logger().info(f'{len(names)} joint(s) {", ".join(names)}: {config.describe()}; '
                                'waiting for setpoints on '
@@ -701,22 +743,32 @@ class FlexibleAxisSim(Node):
             self._publish(output)
 
     def _publish(self, output: Output) -> None:
-        # The three messages are reused (publish serialises them at once): filling fields is
+        # The four messages are reused (publish serialises them at once): filling fields is
         # several times cheaper than building messages, and this runs rate_hz times a second.
-        deflection, actuator, load = self._messages
+        deflection, actuator, load, acceleration = self._messages
         sec, nanosec = divmod(output.time_ns, _NS)
         for message in self._messages:
             message.header.stamp.sec = sec
             message.header.stamp.nanosec = nanosec
-        deflection.position = output.deflections.tolist()
+        deflections, accelerations = output.deflections, output.load_accelerations
+        config, count = self._config, self._joint_count
+        if config.measurement_noise > 0.0:
+            noise = self._deflection_noise.standard_normal(count)
+            deflections = deflections + config.measurement_noise * noise
+        if config.acceleration_noise > 0.0:
+            noise = self._acceleration_noise.standard_normal(count)
+            accelerations = accelerations + config.acceleration_noise * noise
+        deflection.position = deflections.tolist()
         deflection.velocity = output.deflection_rates.tolist()
         actuator.position = output.positions.tolist()
         actuator.velocity = output.velocities.tolist()
         load.position = (output.positions + output.deflections).tolist()
         load.velocity = (output.velocities + output.deflection_rates).tolist()
+        acceleration.position = accelerations.tolist()
         self._deflection_pub.publish(deflection)
         self._joint_state_pub.publish(actuator)
         self._load_pub.publish(load)
+        self._acceleration_pub.publish(acceleration)
 
 
 def main(args: Optional[Sequence[str]] = None) -> int:

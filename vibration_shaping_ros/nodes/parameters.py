@@ -17,7 +17,7 @@ The joint description (the same for both nodes, usually in a ``/**`` YAML sectio
 The modes, limits and methods are checked by the core constructors (Mode, JointLimits,
 MotionPlanner), which raise ValueError with a message; this module checks what only a node has
 (rate_hz, profile and shaper names, initial_positions, synchronize_joints, the simulator's
-timing), names the parameter at fault (ParameterError) and wires the checks to ROS: at
+timing and noise), names the parameter at fault (ParameterError) and wires the checks to ROS: at
 start-up (declare_* then *_from_node raise ParameterError) and on ``set_parameters``
 (ParameterGuard: the change is refused with the reason, or accepted and handed to the node as
 a new, fully built configuration).
@@ -59,6 +59,7 @@ DEFAULT_SYNCHRONIZE_JOINTS = False
 _TYPE_NAMES = {
     Parameter.Type.DOUBLE: 'a double (write 1.0, not 1)',
     Parameter.Type.DOUBLE_ARRAY: 'an array of doubles (write [1.0, 2.0], not [1, 2])',
+    Parameter.Type.INTEGER: 'an integer',
     Parameter.Type.STRING: 'a string',
     Parameter.Type.STRING_ARRAY: 'an array of strings',
 }
@@ -459,6 +460,9 @@ CHAIN_KEYS = ('masses', 'stiffnesses', 'dampings')
 DEFAULT_SIM_RATE_HZ = 1000.0
 DEFAULT_SIM_DELAY_S = 0.01
 DEFAULT_SIM_GAP_TIMEOUT_S = 0.5
+DEFAULT_MEASUREMENT_NOISE = 0.0
+DEFAULT_ACCELERATION_NOISE = 0.0
+DEFAULT_NOISE_SEED = 0
 
 
 @dataclass(frozen=True)
@@ -471,6 +475,9 @@ class SimConfig:
     gap_timeout_s: float
     plants: Mapping[str, Any]  # joint name -> core FlexibleAxis, None for a rigid joint
     chains: Mapping[str, Optional[Tuple[Tuple[float, ...], ...]]]  # name -> (m, k, d) or None
+    measurement_noise: float = DEFAULT_MEASUREMENT_NOISE  # std of e (joint unit)
+    acceleration_noise: float = DEFAULT_ACCELERATION_NOISE  # std of q1'' (joint unit/s^2)
+    noise_seed: int = DEFAULT_NOISE_SEED
 
     @property
     def joint_names(self) -> Tuple[str, ...]:
@@ -485,8 +492,12 @@ class SimConfig:
                               for mode in joint.modes) or 'rigid'
             source = 'mass chain: ' if self.chains.get(joint.name) else ''
             parts.append(f'{joint.name}: {source}{modes}')
+        noise = ''
+        if self.measurement_noise or self.acceleration_noise:
+            noise = (f' measurement_noise={self.measurement_noise:g} acceleration_noise='
+                     f'{self.acceleration_noise:g} noise_seed={self.noise_seed}')
         return (f'rate_hz={self.rate_hz:g} delay_s={self.delay_s:g} '
-                f'gap_timeout_s={self.gap_timeout_s:g} [{"; ".join(parts)}]')
+                f'gap_timeout_s={self.gap_timeout_s:g}{noise} [{"; ".join(parts)}]')
 
 
 def declare_sim_parameters(node: Node) -> List[str]:
@@ -514,6 +525,18 @@ def declare_sim_parameters(node: Node) -> List[str]:
         Parameter.Type.DOUBLE, 'Without a new setpoint for this long the actuator rests at '
         'the last setpoint position', '> 0; read-only', read_only=True),
         default=DEFAULT_SIM_GAP_TIMEOUT_S)
+    _declare(node, 'measurement_noise', Parameter.Type.DOUBLE, _descriptor(
+        Parameter.Type.DOUBLE, 'Standard deviation (joint unit) of the white Gaussian noise '
+        'added to the published deflection (~/deflection position), as a real sensor has',
+        '>= 0; 0 for none'), default=DEFAULT_MEASUREMENT_NOISE)
+    _declare(node, 'acceleration_noise', Parameter.Type.DOUBLE, _descriptor(
+        Parameter.Type.DOUBLE, 'Standard deviation (joint unit/s^2) of the white Gaussian '
+        'noise added to the published load acceleration (~/load_acceleration position)',
+        '>= 0; 0 for none'), default=DEFAULT_ACCELERATION_NOISE)
+    _declare(node, 'noise_seed', Parameter.Type.INTEGER, _descriptor(
+        Parameter.Type.INTEGER, 'Seed of the measurement noise generator (the same seed and '
+        'setpoints give the same noise)', '>= 0; read-only', read_only=True),
+        default=DEFAULT_NOISE_SEED)
     return names
 
 
@@ -521,7 +544,8 @@ def sim_parameter_names(names: Sequence[str]) -> List[str]:
     """Every parameter name of the flexible-axis simulator."""
     return (['joint_names'] + joint_parameter_names(names, with_limits=False)
             + [joint_parameter(joint, key) for joint in names for key in CHAIN_KEYS]
-            + ['rate_hz', 'delay_s', 'gap_timeout_s'])
+            + ['rate_hz', 'delay_s', 'gap_timeout_s', 'measurement_noise', 'acceleration_noise',
+               'noise_seed'])
 
 
 def _chain(values: Mapping[str, Any], joint: str) -> Optional[Tuple[Tuple[float, ...], ...]]:
@@ -592,12 +616,21 @@ def sim_config_from_values(values: Mapping[str, Any]) -> SimConfig:
         chains[joint.name] = chain
         modes = joint.modes if chain is None else tuple(plant.modes)
         described.append(JointConfig(name=joint.name, modes=modes))
+    seed = values.get('noise_seed')
+    seed = DEFAULT_NOISE_SEED if seed is None else seed
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ParameterError('noise_seed', f'must be an integer >= 0, got {seed!r}')
     return SimConfig(joints=tuple(described),
                      rate_hz=_positive(values, 'rate_hz', DEFAULT_SIM_RATE_HZ),
                      delay_s=_positive(values, 'delay_s', DEFAULT_SIM_DELAY_S, allow_zero=True),
                      gap_timeout_s=_positive(values, 'gap_timeout_s',
                                              DEFAULT_SIM_GAP_TIMEOUT_S),
-                     plants=plants, chains=chains)
+                     plants=plants, chains=chains,
+                     measurement_noise=_positive(values, 'measurement_noise',
+                                                 DEFAULT_MEASUREMENT_NOISE, allow_zero=True),
+                     acceleration_noise=_positive(values, 'acceleration_noise',
+                                                  DEFAULT_ACCELERATION_NOISE, allow_zero=True),
+                     noise_seed=seed)
 
 
 def sim_config_from_node(node: Node) -> SimConfig:
