@@ -31,48 +31,28 @@ test). Exit status: 0 when everything ran, 1 otherwise.
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass, field
-import math
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence
 
 from .executables import find_executable, PACKAGE
+from .live import measure, NodeError, Run, Session, TOLERANCE, wait_still
 
 EXECUTABLES = ('flexible_axis_sim', 'trajectory_generator')
-TOLERANCE = 1e-4
-QUIET_S = 1.0
 STILL = TOLERANCE / 10  # the plant counts as still below this: a new move may start
 PROFILES = (('ruckig', 'ruckig', 'none'), ('damped_jerk', 'damped_jerk', 'none'),
             ('jerk_limited', 'jerk_limited', 'none'), ('ruckig+zvd', 'ruckig', 'zvd'),
             ('auto', 'auto', 'none'))
 QUICK_PROFILES = (PROFILES[3], PROFILES[0])  # the one that settles first: no carry-over
 GOAL = (0.6, 0.5, 0.8, 1.0)  # one target per joint, in joint_names order (more: 0.5)
-_NS = 1_000_000_000
 
 
 class DemoError(RuntimeError):
     """Something the demo cannot go on without; the message says what."""
-
-
-@dataclass
-class Run:
-    """One profile's move as recorded through ROS (times in s since the goal was accepted)."""
-
-    label: str
-    goal_ns: int = 0
-    duration_s: float = math.nan
-    skipped: Optional[str] = None
-    times: List[float] = field(default_factory=list)
-    deflections: List[Sequence[float]] = field(default_factory=list)
-    residual: float = math.nan
-    residual_joint: str = ''
-    settle_s: float = math.nan
-    settled: bool = False
 
 
 # ---------------------------------------------------------------------------------------------
@@ -126,160 +106,6 @@ class NodeProcess:
                 status = None
         self._log.close()
         return status
-
-
-# ---------------------------------------------------------------------------------------------
-# talking to the nodes
-
-
-class Demo:
-    """The demo's own ROS node: goals out, deflection, plans and diagnostics in."""
-
-    def __init__(self, context) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.node import Node
-        from rclpy.parameter_client import AsyncParameterClient
-        from sensor_msgs.msg import JointState
-        from trajectory_msgs.msg import JointTrajectory
-
-        from vibration_shaping_ros.nodes.runtime import make_executor
-        from vibration_shaping_ros.nodes.trajectory_generator import PLANNED_TRAJECTORY_QOS
-
-        self.context = context
-        self.node = Node('vibration_shaping_demo', context=context)
-        self.names: List[str] = []
-        self.samples: List[Tuple[int, Tuple[float, ...]]] = []
-        self.plans: List[JointTrajectory] = []
-        self.diagnostics: Dict[str, str] = {}
-        self._joint_state = JointState
-        self.node.create_subscription(JointState, '/flexible_axis_sim/deflection',
-                                      self._on_deflection, 2000)
-        self.node.create_subscription(JointTrajectory, '/trajectory_generator/planned_trajectory',
-                                      self.plans.append, PLANNED_TRAJECTORY_QOS)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
-        self.goal_pub = self.node.create_publisher(JointState, '/trajectory_generator/goal', 10)
-        self.parameters = AsyncParameterClient(self.node, 'trajectory_generator')
-        self.executor = make_executor(context)
-        self.executor.add_node(self.node)
-
-    def _on_deflection(self, message) -> None:
-        if not self.names:
-            self.names = list(message.name)
-        stamp = message.header.stamp.sec * _NS + message.header.stamp.nanosec
-        self.samples.append((stamp, tuple(message.position)))
-
-    def _on_diagnostics(self, message) -> None:
-        for status in message.status:
-            if status.name.startswith('trajectory_generator'):
-                self.diagnostics = {kv.key: kv.value for kv in status.values}
-
-    def spin_until(self, predicate, timeout: float, processes: Sequence[NodeProcess] = ()):
-        """Spin until `predicate()` holds (True) or `timeout` s pass (False)."""
-        deadline = time.monotonic() + timeout
-        while True:
-            if predicate():
-                return True
-            for process in processes:
-                if not process.alive():
-                    raise DemoError(f'{process.name} exited early:\n{process.output()}')
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def set_method(self, profile: str, shaper: str, timeout: float = 10.0) -> Optional[str]:
-        """Set the generator's profile and shaper; return the refusal reason, None if done."""
-        from rclpy.parameter import Parameter
-
-        future = self.parameters.set_parameters_atomically(
-            [Parameter('profile', value=profile), Parameter('shaper', value=shaper)])
-        if not self.spin_until(future.done, timeout):
-            raise DemoError('trajectory_generator did not answer set_parameters_atomically')
-        result = future.result().result
-        return None if result.successful else (result.reason or 'refused')
-
-    def send_goal(self, positions: Sequence[float]) -> None:
-        """Publish one goal for every joint."""
-        self.goal_pub.publish(self._joint_state(name=list(self.names),
-                                                position=[float(p) for p in positions]))
-
-    def close(self) -> None:
-        """Destroy the node and its executor."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-
-
-# ---------------------------------------------------------------------------------------------
-# one profile
-
-
-def wait_still(demo: Demo, level: float, timeout: float,
-               processes: Sequence[NodeProcess]) -> bool:
-    """Wait until every |deflection| stayed below `level` for QUIET_S / 2 (or `timeout` s)."""
-    window = int(QUIET_S / 2 * _NS)
-
-    def still() -> bool:
-        samples = demo.samples
-        if not samples or samples[-1][0] - samples[0][0] < window:
-            return False
-        newest = samples[-1][0]
-        for stamp, values in reversed(samples):
-            if newest - stamp > window:
-                return True
-            if max(abs(v) for v in values) > level:
-                return False
-        return False
-
-    return demo.spin_until(still, timeout, processes)
-
-
-def measure(demo: Demo, run: Run, target: Sequence[float], processes: Sequence[NodeProcess],
-            max_settle_s: float) -> None:
-    """Move to `target` with the current method and fill `run` from what ROS delivers."""
-    plans_before = len(demo.plans)
-    accepted_before = int(demo.diagnostics.get('goals_accepted', '0') or 0)
-    demo.send_goal(target)
-    if not demo.spin_until(lambda: len(demo.plans) > plans_before
-                           and int(demo.diagnostics.get('goals_accepted', '0') or 0)
-                           > accepted_before, 10.0, processes):
-        raise DemoError(f'{run.label}: the goal was not accepted ({demo.diagnostics})')
-    plan = demo.plans[-1]
-    run.goal_ns = plan.header.stamp.sec * _NS + plan.header.stamp.nanosec
-    duration = demo.diagnostics.get('planned_duration_s')
-    if duration:
-        run.duration_s = float(duration)
-    else:  # the last point of the plan: the first sample at or after the end
-        last = plan.points[-1].time_from_start
-        run.duration_s = last.sec + last.nanosec * 1e-9
-    end_ns = run.goal_ns + int(run.duration_s * _NS)
-    first = next((i for i in range(len(demo.samples) - 1, -1, -1)
-                  if demo.samples[i][0] < run.goal_ns - _NS // 10), -1) + 1
-    state = {'last_above': None}
-
-    def settled() -> bool:
-        samples = demo.samples
-        for stamp, values in samples[state.setdefault('scanned', first):]:
-            if max(abs(v) for v in values) > TOLERANCE:
-                state['last_above'] = stamp
-        state['scanned'] = len(samples)
-        if not samples or samples[-1][0] < end_ns:
-            return False
-        since = max(end_ns, state['last_above'] or end_ns)
-        return samples[-1][0] - since >= QUIET_S * _NS
-
-    run.settled = demo.spin_until(settled, run.duration_s + max_settle_s + QUIET_S + 5.0,
-                                  processes)
-    samples = demo.samples[first:]
-    run.times = [(stamp - run.goal_ns) / _NS for stamp, _ in samples]
-    run.deflections = [values for _, values in samples]
-    after = [(values, stamp) for stamp, values in samples if stamp > end_ns]
-    if after:
-        peaks = [max(abs(values[j]) for values, _ in after) for j in range(len(demo.names))]
-        worst = max(range(len(peaks)), key=peaks.__getitem__)
-        run.residual, run.residual_joint = peaks[worst], demo.names[worst]
-    last_above = state['last_above']
-    settle_ns = max(end_ns, last_above if last_above is not None else end_ns)
-    run.settle_s = (settle_ns - run.goal_ns) / _NS if run.settled else \
-        (samples[-1][0] - run.goal_ns) / _NS if samples else math.nan
 
 
 # ---------------------------------------------------------------------------------------------
@@ -399,7 +225,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain,
                    signal_handler_options=SignalHandlerOptions.NO)
-        demo = Demo(context)
+        demo = Session(context)
         ready = demo.spin_until(
             lambda: (len(demo.samples) > 200 and demo.goal_pub.get_subscription_count() > 0
                      and demo.parameters.services_are_ready() and demo.diagnostics),
@@ -442,7 +268,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         png = output / 'deflection.png'
         plot(runs, names, png)
         print(f'demo: plot written to {png}')
-    except DemoError as error:
+    except (DemoError, NodeError) as error:
         print(f'demo: {error}', file=sys.stderr)
         status = 1
     except KeyboardInterrupt:
