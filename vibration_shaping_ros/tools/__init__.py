@@ -1,0 +1,1 @@
+"""Offline and command-line tools of vibration_shaping_ros (benchmarks, figures, demos)."""
