@@ -126,14 +126,17 @@ MATCH_TOLERANCE = 0.1
 
 SEARCH_EVALUATIONS = 20
 """Most model evaluations of a fit during the order search (a fit of real modes converges in
-about 4 to 10 from the pencil's poles; spurious ones wander); the chosen fit is then run to
-convergence."""
+about 4 to 10 from the pencil's poles; spurious ones wander)."""
+
+SEARCH_TOLERANCE = 1e-6
+"""Relative tolerances of the order search's fits; the chosen fit is then run to 1e-12."""
 
 STOP_AFTER = 2
 """The order search stops after this many orders in a row that do not lower the criterion."""
 
 BOOTSTRAP_ITERATIONS = 6
-"""Most Gauss-Newton iterations of a bootstrap refit (it starts at the fit: 2 to 5 suffice)."""
+"""Most Gauss-Newton iterations of a bootstrap refit (it starts at the fit: 2 to 5 suffice;
+each replicate stops once its poles move by less than 1e-9 of the largest |pole|)."""
 
 _FLOOR = 1e-9
 """RSS floor of the order selection, as a fraction of the signal's range per sample."""
@@ -251,9 +254,8 @@ class _Fit:
 
 def _basis(tau: np.ndarray, decay: np.ndarray, damped: np.ndarray) -> Tuple[np.ndarray, ...]:
     """e^{-s tau} cos(wd tau) and e^{-s tau} sin(wd tau), shape (..., n, K) for s (..., K)."""
-    arg = tau[:, None] * damped[..., None, :]
-    envelope = np.exp(-tau[:, None] * decay[..., None, :])
-    return envelope * np.cos(arg), envelope * np.sin(arg)
+    poles = np.exp(tau[:, None] * (1j * damped - decay)[..., None, :])
+    return poles.real, poles.imag
 
 
 def _window_terms(tau: np.ndarray, decay: np.ndarray, damped: np.ndarray,
@@ -327,19 +329,23 @@ def _rss(data: _Data, decay: np.ndarray, damped: np.ndarray,
                      for w, (tau, values) in enumerate(zip(data.taus, data.values))])
 
 
-def _refine(data: _Data, decay: np.ndarray, damped: np.ndarray,
-            evaluations: Optional[int] = None) -> _Fit:
-    """Nonlinear least squares of the K-mode model on the true instants, from (s, wd)."""
+def _refine(data: _Data, decay: np.ndarray, damped: np.ndarray, search: bool = False) -> _Fit:
+    """
+    Nonlinear least squares of the K-mode model on the true instants, from (s, wd).
+
+    `search`: the order search's looser, budgeted fit (SEARCH_TOLERANCE, SEARCH_EVALUATIONS).
+    """
     decay = np.asarray(decay, dtype=float)
     damped = np.asarray(damped, dtype=float)
     linear = _linear_fit(data, decay, damped)
     if len(decay):
         problem = _Problem(data, len(decay))
         x0 = np.concatenate([decay, damped, linear.ravel()])
+        tol = SEARCH_TOLERANCE if search else 1e-12
         with np.errstate(over='ignore', invalid='ignore'):
             result = least_squares(problem.residuals, x0, jac=problem.jacobian, method='lm',
-                                   x_scale='jac', ftol=1e-12, xtol=1e-12, gtol=1e-12,
-                                   max_nfev=evaluations)
+                                   x_scale='jac', ftol=tol, xtol=tol, gtol=tol,
+                                   max_nfev=SEARCH_EVALUATIONS if search else None)
         if np.all(np.isfinite(result.x)):
             decay, damped, linear = (part.copy() for part in problem.unpack(result.x))
         k = len(decay)
@@ -362,14 +368,19 @@ def _valid(decay: np.ndarray, damped: np.ndarray, band: Tuple[float, float]) -> 
             & (f <= band[1] * (1.0 + BAND_MARGIN)))
 
 
+def _kept(fit: _Fit, band: Tuple[float, float], min_share: float) -> np.ndarray:
+    """Modes that are not spurious: decaying, in the band, holding at least `min_share`."""
+    return _valid(fit.decay, fit.damped, band) & (fit.shares() >= min_share)
+
+
 def _clean(data: _Data, fit: _Fit, band: Tuple[float, float], min_share: float,
-           evaluations: Optional[int] = None) -> _Fit:
-    """Drop spurious modes (not decaying, outside the band, tiny share) and refit, repeatedly."""
+           search: bool = False) -> _Fit:
+    """Drop spurious modes and refit, until none is left."""
     while fit.count:
-        keep = _valid(fit.decay, fit.damped, band) & (fit.shares() >= min_share)
+        keep = _kept(fit, band, min_share)
         if np.all(keep):
             break
-        fit = _refine(data, fit.decay[keep], fit.damped[keep], evaluations)
+        fit = _refine(data, fit.decay[keep], fit.damped[keep], search)
     return fit
 
 
@@ -400,20 +411,21 @@ def _signal_subspace(x: np.ndarray, order: int) -> np.ndarray:
 
 
 def _pencil(vectors: np.ndarray, x: np.ndarray, step: float, order: int,
-            band: Tuple[float, float]) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return the valid poles (s, wd) of the pencil of `order` by energy in x, strongest first."""
+            band: Tuple[float, float], count: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Return up to `count` valid poles (s, wd) of the pencil of `order`, the most energetic."""
     sub = vectors[:, :order]
     shift = np.linalg.lstsq(sub[:-1], sub[1:], rcond=None)[0]
     z = np.linalg.eigvals(shift)
     z = z[np.abs(z) > 0.0]
     lam = np.log(z.astype(complex)) / step
     decay, damped = -lam.real, lam.imag
-    vander = z[None, :] ** np.arange(len(x))[:, None]
-    amplitude = np.linalg.lstsq(vander, x.astype(complex), rcond=None)[0]
-    energy = np.sum(np.abs(vander * amplitude) ** 2, axis=0)
-    keep = _valid(decay, damped, band)
-    order_ = np.argsort(-energy[keep], kind='stable')
-    return decay[keep][order_], damped[keep][order_], energy[keep][order_]
+    keep = np.flatnonzero(_valid(decay, damped, band))
+    if len(keep) > count:                   # rank by energy in x (least-squares amplitudes)
+        vander = z[None, :] ** np.arange(len(x))[:, None]
+        amplitude = np.linalg.lstsq(vander, x.astype(complex), rcond=None)[0]
+        energy = np.sum(np.abs(vander * amplitude) ** 2, axis=0)
+        keep = keep[np.argsort(-energy[keep], kind='stable')[:count]]
+    return decay[keep], damped[keep]
 
 
 def _initial(vectors: np.ndarray, x: np.ndarray, step: float, count: int,
@@ -421,10 +433,10 @@ def _initial(vectors: np.ndarray, x: np.ndarray, step: float, count: int,
     """Start for a `count`-mode fit: the lowest pencil order with `count` valid poles."""
     best = (np.zeros(0), np.zeros(0))
     for order in range(2 * count + 1, vectors.shape[1] + 1):
-        decay, damped, _ = _pencil(vectors, x, step, order, band)
+        decay, damped = _pencil(vectors, x, step, order, band, count)
         if len(decay) > len(best[0]):
-            best = (decay[:count], damped[:count])
-        if len(decay) >= count:
+            best = (decay, damped)
+        if len(decay) == count:
             break
     return best
 
@@ -450,8 +462,10 @@ def _select(data: _Data, band: Tuple[float, float], max_modes: int,
         decay, damped = _initial(vectors, x, step, count, band)
         fit = best
         if len(decay):
-            fit = _clean(data, _refine(data, decay, damped, SEARCH_EVALUATIONS), band,
-                         min_share, SEARCH_EVALUATIONS)
+            fit = _refine(data, decay, damped, search=True)
+            # with no more real modes than the best fit, its refit would only find that again
+            fit = (_clean(data, fit, band, min_share, search=True)
+                   if np.count_nonzero(_kept(fit, band, min_share)) > best.count else best)
         if _bic(fit, n, floor) < _bic(best, n, floor) - 1.0:
             best, misses = fit, 0
         else:
@@ -489,6 +503,26 @@ def _merge(fits: Sequence[_Fit], snrs: Sequence[float]) -> Tuple[np.ndarray, np.
 
 
 # --------------------------------------------------------------------------- spread
+def _gauss_newton(tau: np.ndarray, draws: np.ndarray, theta: np.ndarray,
+                  k: int) -> np.ndarray:
+    """One Gauss-Newton step for each row of theta (b, 1 + 4K) against draws (b, n)."""
+    params = theta.shape[1]
+    decay, damped, linear = theta[:, :k], theta[:, k:2 * k], theta[:, 2 * k:]
+    with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+        model, d_decay, d_damped, ec, es = _window_terms(tau, decay, damped, linear)
+        jac = np.concatenate([d_decay, d_damped, np.ones(model.shape + (1,)), ec, es], axis=-1)
+        normal = np.matmul(jac.transpose(0, 2, 1), jac)
+        gradient = np.matmul(jac.transpose(0, 2, 1), (draws - model)[..., None])[..., 0]
+        scale = np.sqrt(np.maximum(np.einsum('bpp->bp', normal), np.finfo(float).tiny))
+        scaled = normal / (scale[:, :, None] * scale[:, None, :]) + 1e-10 * np.eye(params)
+    step = np.full_like(theta, np.nan)
+    finite = np.all(np.isfinite(scaled), axis=(1, 2)) & np.all(np.isfinite(gradient), axis=1)
+    if np.any(finite):
+        step[finite] = np.linalg.solve(scaled[finite],
+                                       (gradient[finite] / scale[finite])[..., None])[..., 0]
+    return step / scale
+
+
 def _bootstrap(data: _Data, fit: _Fit, count: int,
                rng: np.random.Generator) -> Tuple[np.ndarray, np.ndarray]:
     """Std of f and z over `count` residual-bootstrap refits (Gauss-Newton from the fit)."""
@@ -502,31 +536,15 @@ def _bootstrap(data: _Data, fit: _Fit, count: int,
     draws = model + residual[rng.integers(0, n, size=(count, n))]
     theta = np.tile(np.concatenate([fit.decay, fit.damped, fit.linear[0]]), (count, 1))
     chunk = max(1, int(4e6 // (n * params)))
+    scale = float(np.max(np.hypot(fit.decay, fit.damped)))
+    active = np.arange(count)                 # replicates still moving
     for _ in range(BOOTSTRAP_ITERATIONS):
-        step = np.zeros_like(theta)
-        for lo in range(0, count, chunk):
-            part = theta[lo:lo + chunk]
-            decay, damped, linear = part[:, :k], part[:, k:2 * k], part[:, 2 * k:]
-            with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
-                model_b, d_decay, d_damped, ec, es = _window_terms(tau, decay, damped, linear)
-                jac = np.concatenate([d_decay, d_damped, np.ones(model_b.shape + (1,)), ec, es],
-                                     axis=-1)
-                error = draws[lo:lo + chunk] - model_b
-                normal = np.matmul(jac.transpose(0, 2, 1), jac)
-                gradient = np.matmul(jac.transpose(0, 2, 1), error[..., None])[..., 0]
-                scale = np.sqrt(np.maximum(np.einsum('bpp->bp', normal), np.finfo(float).tiny))
-                scaled = normal / (scale[:, :, None] * scale[:, None, :])
-            scaled += 1e-10 * np.eye(params)
-            finite = np.all(np.isfinite(scaled), axis=(1, 2)) & np.all(np.isfinite(gradient),
-                                                                       axis=1)
-            solved = np.full_like(part, np.nan)
-            if np.any(finite):
-                solved[finite] = np.linalg.solve(
-                    scaled[finite], (gradient[finite] / scale[finite])[..., None])[..., 0]
-            step[lo:lo + chunk] = solved / scale
-        theta = theta + step
-        if np.nanmax(np.abs(step[:, :2 * k]) / np.hypot(fit.decay, fit.damped).max(),
-                     initial=0.0) < 1e-9:
+        steps = np.concatenate([_gauss_newton(tau, draws[rows], theta[rows], k)
+                                for rows in np.array_split(active, -(-len(active) // chunk))])
+        theta[active] += steps
+        moving = ~(np.max(np.abs(steps[:, :2 * k]), axis=1) < 1e-9 * scale)
+        active = active[moving & np.all(np.isfinite(theta[active]), axis=1)]
+        if not len(active):
             break
     freq, damping = _frequency(theta[:, :k], np.abs(theta[:, k:2 * k]))
     ok = np.all(np.isfinite(theta), axis=1)
