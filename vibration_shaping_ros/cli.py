@@ -21,6 +21,7 @@ COMMANDS = {
     'bench': 'benchmarks of the core (and the ROS node)',
     'benchmark': 'settle time of every method on the benchmark cases',
     'figures': "draw the paper's figures as PNG files",
+    'tune': 'identify the modes of a running system and apply them',
 }
 """Subcommand -> one-line help; the module of the same name in tools/ implements it."""
 

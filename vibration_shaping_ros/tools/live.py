@@ -7,8 +7,9 @@ judged on what ROS delivers:
     once the generator's /diagnostics count it and its ~/planned_trajectory arrives, refused
     once they count a rejection (MoveRefused, with the generator's reason). It starts at the
     plan's stamp and lasts the diagnostics' planned_duration_s;
-  - the residual vibration of a joint: its peak |response| after the move ended;
-  - its settle time: from the move's start until the move ended and |response| stays below
+  - the residual vibration of a joint: its peak |response| after its motion ended (the plan
+    tells when each joint comes to rest; the slowest one ends the move);
+  - its settle time: from the move's start until its motion ended and |response| stays below
     the tolerance for good. "For good" is judged on what was recorded: below the tolerance
     for QUIET_S (more than two periods of the slowest mode of the example arm) after the move;
     a move that does not settle within the time allowed is reported as not settled, with the
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+import threading
 import time
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
@@ -32,6 +34,8 @@ QUIET_S = 1.0
 """A response below the tolerance for this long after the move has settled (s)."""
 GOAL_TIMEOUT_S = 10.0
 """Longest wait for a goal to be planned (s)."""
+POLL_S = 0.005
+"""Period (s) at which spin_until checks its condition."""
 _NS = 1_000_000_000
 
 
@@ -53,8 +57,9 @@ class Run:
     One move as recorded through ROS (times in s since the move started).
 
     `deflections` holds every response joint's value per sample (in `Session.names` order);
-    `residuals` and `settles` hold the figures of the measured joints, by name, and `residual`,
-    `residual_joint`, `settle_s` the worst of them.
+    `durations` (each joint's own motion), `residuals` and `settles` hold the figures of the
+    measured joints, by name, and `duration_s`, `residual`, `residual_joint`, `settle_s` the
+    move's and the worst of them.
     """
 
     label: str
@@ -67,21 +72,32 @@ class Run:
     residual_joint: str = ''
     settle_s: float = math.nan
     settled: bool = False
+    durations: Dict[str, float] = field(default_factory=dict)
     residuals: Dict[str, float] = field(default_factory=dict)
     settles: Dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class Move:
-    """A goal the generator planned: its start (ns, the plan's stamp) and duration (s)."""
+    """
+    A goal the generator planned: its start (ns, the plan's stamp) and duration (s).
+
+    `joint_ends` (ns) by joint: the first sample of the plan from which the joint rests (its
+    motion ends up to one plan period before), at most the move's end.
+    """
 
     goal_ns: int
     duration_s: float
+    joint_ends: Mapping[str, int] = field(default_factory=dict)
 
     @property
     def end_ns(self) -> int:
-        """The instant (ns) the move ends."""
+        """Return the instant (ns) the move ends (its slowest joint)."""
         return self.goal_ns + int(round(self.duration_s * _NS))
+
+    def end_of(self, joint: str) -> int:
+        """Return the instant (ns) `joint` rests from (the move's end if the plan lacks it)."""
+        return self.joint_ends.get(joint, self.end_ns)
 
 
 def _stamp_ns(stamp) -> int:
@@ -100,7 +116,8 @@ class Session:
     `generator` is the generator's fully qualified node name; its `joint_trajectory` stream
     (in the generator's namespace) is recorded in `setpoints` when `setpoints` is True.
     `stop_requested` is polled while waiting: when it returns True, spin_until raises
-    Interrupted.
+    Interrupted. The node is spun by a thread of its own from construction to close(); the
+    lists it fills only grow.
     """
 
     def __init__(self, context, generator: str = '/trajectory_generator',
@@ -128,6 +145,7 @@ class Session:
                                    Tuple[float, ...]]] = []
         self.stop_requested: Callable[[], bool] = lambda: False
         self._joint_state = JointState
+        self._sent: Optional[Tuple[int, int]] = None  # plans, rejections before the last goal
         self.node.create_subscription(JointState, response, self._on_response, 2000)
         self.node.create_subscription(JointTrajectory, f'{generator}/planned_trajectory',
                                       self.plans.append, PLANNED_TRAJECTORY_QOS)
@@ -141,6 +159,16 @@ class Session:
         self.parameters = AsyncParameterClient(self.node, generator)
         self.executor = make_executor(context)
         self.executor.add_node(self.node)
+        # The executor spins in a thread of its own, so that a slow check of the main thread
+        # never makes it fall behind a 1 kHz response (its queue would drop samples).
+        self._stop = threading.Event()
+        self._spinner = threading.Thread(target=self._spin, daemon=True,
+                                         name='vibration_shaping_session')
+        self._spinner.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.02)
 
     def _on_response(self, message) -> None:
         if not self.names:
@@ -184,7 +212,7 @@ class Session:
                     raise NodeError(f'{process.name} exited early:\n{process.output()}')
             if time.monotonic() > deadline:
                 return False
-            self.executor.spin_once(timeout_sec=0.01)
+            time.sleep(POLL_S)
 
     def call(self, future, what: str, timeout: float = 10.0):
         """Wait for a service `future` and return its result (NodeError on a timeout)."""
@@ -222,11 +250,34 @@ class Session:
                   excitation: bool = False) -> None:
         """Publish a goal (default: every response joint) on ~/goal or ~/excitation_goal."""
         publisher = self.excitation_pub if excitation else self.goal_pub
+        self._sent = (len(self.plans), self.counter('goals_rejected'))
         publisher.publish(self._joint_state(name=list(self.names if names is None else names),
                                             position=[float(p) for p in positions]))
 
+    def goal_in_flight(self) -> bool:
+        """
+        Whether the last goal sent may still move a joint.
+
+        It may until the generator refused it (a rejection counted), or its plan arrived and
+        the response has reached the plan's last point (the response lags a little: this errs
+        on the side of "in flight").
+        """
+        if self._sent is None:
+            return False
+        plans, rejected = self._sent
+        if self.counter('goals_rejected') > rejected:
+            self._sent = None
+        elif len(self.plans) > plans and self.samples:
+            plan = self.plans[-1]
+            end = _stamp_ns(plan.header.stamp) + _stamp_ns(plan.points[-1].time_from_start)
+            if self.samples[-1][0] >= end:
+                self._sent = None
+        return self._sent is not None
+
     def close(self) -> None:
-        """Destroy the node and its executor."""
+        """Stop spinning, destroy the node and its executor."""
+        self._stop.set()
+        self._spinner.join(timeout=5.0)
         self.executor.shutdown()
         self.node.destroy_node()
 
@@ -252,13 +303,20 @@ def start_move(session: Session, positions: Sequence[float],
         raise MoveRefused(f'{label}: {session.generator} refused the goal: '
                           f'{session.diagnostics.get("last_rejection_reason", "")}')
     plan = session.plans[-1]
+    goal_ns = _stamp_ns(plan.header.stamp)
     duration = session.diagnostics.get('planned_duration_s')
     if duration:
         seconds = float(duration)
     else:  # the last point of the plan: the first sample at or after the end
-        last = plan.points[-1].time_from_start
-        seconds = last.sec + last.nanosec * 1e-9
-    return Move(_stamp_ns(plan.header.stamp), seconds)
+        seconds = _stamp_ns(plan.points[-1].time_from_start) / _NS
+    move = Move(goal_ns, seconds)
+    ends = {}
+    for j, joint in enumerate(plan.joint_names):
+        moving = [k for k, point in enumerate(plan.points)
+                  if point.velocities[j] != 0.0 or point.accelerations[j] != 0.0]
+        rest = min(moving[-1] + 1, len(plan.points) - 1) if moving else 0
+        ends[joint] = min(goal_ns + _stamp_ns(plan.points[rest].time_from_start), move.end_ns)
+    return Move(goal_ns, seconds, ends)
 
 
 def columns_of(session: Session, names: Optional[Sequence[str]]) -> List[int]:
@@ -272,25 +330,26 @@ def columns_of(session: Session, names: Optional[Sequence[str]]) -> List[int]:
     return [session.names.index(name) for name in names]
 
 
+def is_still(session: Session, level: float, columns: Sequence[int]) -> bool:
+    """Whether every |response| of `columns` stayed below `level` for the last QUIET_S / 2."""
+    window = int(QUIET_S / 2 * _NS)
+    samples = session.samples
+    if not samples or samples[-1][0] - samples[0][0] < window:
+        return False
+    newest = samples[-1][0]
+    for stamp, values in reversed(samples):
+        if newest - stamp > window:
+            return True
+        if max(abs(values[c]) for c in columns) > level:
+            return False
+    return False
+
+
 def wait_still(session: Session, level: float, timeout: float, processes: Sequence[Any] = (),
                names: Optional[Sequence[str]] = None) -> bool:
     """Wait until every |response| of `names` stayed below `level` for QUIET_S / 2."""
-    window = int(QUIET_S / 2 * _NS)
     columns = columns_of(session, names)
-
-    def still() -> bool:
-        samples = session.samples
-        if not samples or samples[-1][0] - samples[0][0] < window:
-            return False
-        newest = samples[-1][0]
-        for stamp, values in reversed(samples):
-            if newest - stamp > window:
-                return True
-            if max(abs(values[c]) for c in columns) > level:
-                return False
-        return False
-
-    return session.spin_until(still, timeout, processes)
+    return session.spin_until(lambda: is_still(session, level, columns), timeout, processes)
 
 
 def measure(session: Session, run: Run, target: Sequence[float], processes: Sequence[Any],
@@ -301,6 +360,7 @@ def measure(session: Session, run: Run, target: Sequence[float], processes: Sequ
     move = start_move(session, target, names, processes, label=run.label)
     run.goal_ns, run.duration_s = move.goal_ns, move.duration_s
     end_ns = move.end_ns
+    ends = {c: move.end_of(session.names[c]) for c in columns}
     first = next((i for i in range(len(session.samples) - 1, -1, -1)
                   if session.samples[i][0] < run.goal_ns - _NS // 10), -1) + 1
     last_above: Dict[int, Optional[int]] = dict.fromkeys(columns)
@@ -323,14 +383,15 @@ def measure(session: Session, run: Run, target: Sequence[float], processes: Sequ
     samples = session.samples[first:]
     run.times = [(stamp - run.goal_ns) / _NS for stamp, _ in samples]
     run.deflections = [values for _, values in samples]
-    after = [values for stamp, values in samples if stamp > end_ns]
     recorded_s = (samples[-1][0] - run.goal_ns) / _NS if samples else math.nan
     for c in columns:
         name = session.names[c]
-        run.residuals[name] = max((abs(values[c]) for values in after), default=math.nan)
-        settle_ns = max(end_ns, last_above[c] if last_above[c] is not None else end_ns)
+        run.durations[name] = (ends[c] - run.goal_ns) / _NS
+        run.residuals[name] = max((abs(values[c]) for stamp, values in samples
+                                   if stamp > ends[c]), default=math.nan)
+        settle_ns = max(ends[c], last_above[c] if last_above[c] is not None else ends[c])
         run.settles[name] = (settle_ns - run.goal_ns) / _NS if run.settled else recorded_s
-    if after:
+    if any(stamp > end_ns for stamp, _ in samples):
         run.residual_joint = max(run.residuals, key=run.residuals.__getitem__)
         run.residual = run.residuals[run.residual_joint]
     run.settle_s = max(run.settles.values()) if run.settles else math.nan
