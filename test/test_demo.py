@@ -53,6 +53,11 @@ def test_demo_quick(tmp_path, ros_domain_id):
         assert 0.3 < duration < 3.0 and 0.0 <= residual < 100.0, text
     # the shaped move leaves far less vibration than the plain one
     assert float(rows['ruckig+zvd'][2]) < 0.1 * float(rows['ruckig'][2]), text
+    # the tune step: the elbow's plant far off the model, tuned, verified, close to the exact plan
+    assert 'tune: verified: the new parameters stay' in text, text
+    tuned = next(line for line in lines if line.startswith('demo: tune: elbow: settle'))
+    assert abs(float(tuned.rsplit('(', 1)[1].split('%')[0])) < 5.0, tuned
+    assert (output / 'tune.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     assert text.count('stopped cleanly (SIGINT, exit 0)') == 2, text
     png = output / 'deflection.png'
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'

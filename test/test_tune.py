@@ -165,7 +165,7 @@ def test_one_tune_cycle_finds_the_modes_and_the_settle_time(nodes, rclpy_context
             assert mode.frequency_hz == pytest.approx(true.frequency_hz, rel=1e-5)
             assert mode.damping == pytest.approx(true.damping, rel=1e-5)
         # the verification move settles as fast as the exact plant model allows
-        exact = exact_model_settle(joint, 0.0, 0.5)
+        exact = exact_model_settle(joint, *result.moves['after'][joint])
         assert result.after.settles[joint] == pytest.approx(exact, rel=0.05), (joint, text)
         assert result.before.settles[joint] > result.after.settles[joint], text
         assert result.after.residuals[joint] < TOLERANCE, text

@@ -16,17 +16,23 @@ What it does, entirely through ROS:
      there and back: the plant is linear, the direction does not matter), and records
      /flexible_axis_sim/deflection;
   3. prints per profile the move duration (the generator's diagnostics), the residual
-     vibration (peak |deflection| of any joint after the move ended) and the settle time
+     vibration (peak |deflection| of any joint after its motion ended) and the settle time
      (from the goal until the move ended and every |deflection| stays below the tolerance,
      1e-4 in the joints' unit: 0.1 mm on a linear axis, 0.1 mrad on these revolute joints);
   4. writes the deflection of every joint over time, one panel per profile, to
      <output-dir>/deflection.png (default demo_output/, which ignores itself in git);
-  5. stops both nodes with SIGINT and checks that they exit cleanly (status 0).
+  5. tune (tune_step): gives the simulator a plant 13 to 17 % off the generator's model for
+     shoulder_lift (two modes) and elbow (TUNE_PLANT, through its set_parameters_atomically),
+     runs one `vibration-shaping tune` cycle on them (tools/tune.py) with the YAML's
+     damped_jerk+zv, and prints the identified modes against the true ones and the
+     verification move's settle time against the one planned with the exact plant model;
+     the before and after moves go to <output-dir>/tune.png;
+  6. stops both nodes with SIGINT and checks that they exit cleanly (status 0).
 
 "Settled" is judged on what was recorded: |deflection| below the tolerance for QUIET_S
 (more than two periods of the slowest mode) after the move; a profile that does not settle
-within the time allowed is reported as "> N s". --quick: two profiles, short waits (a smoke
-test). Exit status: 0 when everything ran, 1 otherwise.
+within the time allowed is reported as "> N s". --quick: two profiles, short waits, a short
+tune of the elbow alone (a smoke test). Exit status: 0 when everything ran, 1 otherwise.
 """
 from __future__ import annotations
 
@@ -49,6 +55,12 @@ PROFILES = (('ruckig', 'ruckig', 'none'), ('damped_jerk', 'damped_jerk', 'none')
             ('auto', 'auto', 'none'))
 QUICK_PROFILES = (PROFILES[3], PROFILES[0])  # the one that settles first: no carry-over
 GOAL = (0.6, 0.5, 0.8, 1.0)  # one target per joint, in joint_names order (more: 0.5)
+#: The tune step's plant: modes 13 to 17 % off the generator's model (2.5, 9.8 Hz; 6.5 Hz in
+#: config/small_arm.yaml), damping higher, as (frequency Hz, damping ratio) per mode.
+TUNE_PLANT = {'shoulder_lift': ((2.15, 0.03), (8.5, 0.07)), 'elbow': ((7.6, 0.06),)}
+QUICK_TUNE_JOINTS = ('elbow',)  # its vibration dies out within a second
+TUNE_NOISE = 1e-6  # rad: the deflection's measurement noise in the tune step (an encoder's)
+TUNE_METHOD = ('damped_jerk', 'zv')  # config/small_arm.yaml's
 
 
 class DemoError(RuntimeError):
@@ -106,6 +118,86 @@ class NodeProcess:
                 status = None
         self._log.close()
         return status
+
+
+# ---------------------------------------------------------------------------------------------
+# the tune step
+
+
+def tune_step(demo: Session, processes: Sequence[NodeProcess], output: Path,
+              quick: bool) -> int:
+    """
+    Give the simulator a plant far off the model, tune it (tools/tune.py); return a status.
+
+    Prints the tune's own output, then the identified modes against the true ones and the
+    verification move's settle time against the one planned with the exact plant model (the
+    core's settle_time of the same move, planned with the true modes, on the true plant).
+    """
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from ..core.flexible_axis import FlexibleAxis
+    from ..core.limits import Mode
+    from ..core.methods import MotionPlanner
+    from ..core.metrics import settle_time
+    from ..nodes.parameters import joint_parameter
+    from .tune import tune, TuneError, TuneOptions
+
+    plant = {joint: tuple(Mode(*mode) for mode in modes) for joint, modes in TUNE_PLANT.items()
+             if not quick or joint in QUICK_TUNE_JOINTS}
+    print(f'\ndemo: tune: the simulated plant of {", ".join(plant)} is now far off the '
+          "generator's model: " + '; '.join(
+              f'{joint} ' + ', '.join(f'{m.frequency_hz:g} Hz z {m.damping:g}' for m in modes)
+              for joint, modes in plant.items())
+          + f'; measurement noise {TUNE_NOISE:g} rad', flush=True)
+    refused = demo.set_method(*TUNE_METHOD)
+    if refused:
+        raise DemoError(f'tune: trajectory_generator refused {"+".join(TUNE_METHOD)} ({refused})')
+    wait_still(demo, STILL, 20.0, processes)  # the simulator restarts a changed plant at rest
+    simulator = AsyncParameterClient(demo.node, 'flexible_axis_sim')
+    result = demo.call(simulator.set_parameters_atomically([
+        parameter for joint, modes in plant.items() for parameter in (
+            Parameter(joint_parameter(joint, 'frequencies_hz'),
+                      value=[m.frequency_hz for m in modes]),
+            Parameter(joint_parameter(joint, 'damping_ratios'),
+                      value=[m.damping for m in modes]))]
+        + [Parameter('measurement_noise', value=TUNE_NOISE)]),
+        "the simulator's parameters").result
+    if not result.successful:
+        raise DemoError(f'tune: flexible_axis_sim refused the plant ({result.reason})')
+    options = TuneOptions(joints=tuple(plant))
+    if quick:
+        options = TuneOptions(joints=tuple(plant), band=(3.0, 50.0), window_s=1.0,
+                              excitations=2)
+    command = f'vibration-shaping tune --joints {",".join(plant)}' + (
+        ' --band 3:50 --window 1 --excitations 2' if quick else '')
+    print(f'demo: tune: $ {command}', flush=True)
+    try:
+        tuned = tune(options, sys.stdout, context=demo.context)
+    except TuneError as error:
+        print(f'demo: tune: {error}', file=sys.stderr)
+        return 1
+    print(f'{"joint":<16}{"true f (Hz)":>12}{"z":>8}{"identified f":>14}{"z":>9}'
+          f'{"error f":>10}{"error z":>10}')
+    for joint, modes in plant.items():
+        for true, found in zip(modes, tuned.identified[joint].modes):
+            print(f'{joint:<16}{true.frequency_hz:>12.4f}{true.damping:>8.4f}'
+                  f'{found.frequency_hz:>14.4f}{found.damping:>9.4f}'
+                  f'{100 * (found.frequency_hz / true.frequency_hz - 1):>+8.3f} %'
+                  f'{100 * (found.damping / true.damping - 1):>+8.2f} %')
+    for joint, modes in plant.items():
+        planner = MotionPlanner(TUNE_METHOD[0], tuned.config.joint(joint).limits, modes,
+                                TUNE_METHOD[1])
+        exact = settle_time(FlexibleAxis.from_modes(modes),
+                            planner.plan(*tuned.moves['after'][joint]), TOLERANCE)
+        measured = tuned.after.settles[joint]
+        print(f'demo: tune: {joint}: settle {tuned.before.settles[joint]:.3f} s before, '
+              f'{measured:.3f} s after; planned with the exact plant model {exact:.3f} s '
+              f'({100 * (measured / exact - 1):+.1f} %)')
+    png = output / 'tune.png'
+    plot([tuned.before, tuned.after], demo.names, png)
+    print(f'demo: tune: plot written to {png}')
+    return 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -268,6 +360,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         png = output / 'deflection.png'
         plot(runs, names, png)
         print(f'demo: plot written to {png}')
+        status = tune_step(demo, processes, output, args.quick) or status
     except (DemoError, NodeError) as error:
         print(f'demo: {error}', file=sys.stderr)
         status = 1

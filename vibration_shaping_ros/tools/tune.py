@@ -107,6 +107,9 @@ class TuneResult:
     predicted_before: Dict[str, float] = field(default_factory=dict)
     predicted: Dict[str, float] = field(default_factory=dict)
     windows: Dict[str, int] = field(default_factory=dict)
+    moves: Dict[str, Dict[str, Tuple[float, float]]] = field(default_factory=dict)
+    # 'before' and 'after': joint -> (start, goal) of that move
+    config: Any = None  # the GeneratorConfig with the identified modes
 
 
 class TuneError(RuntimeError):
@@ -340,8 +343,9 @@ class _Cycle:
         if not wait_still(self.session, still, options.max_wait_s, names=options.joints):
             self.say(f'the response still exceeds {still:g}: it adds to the verification move')
         result.after = self._measure('after')
-        result.predicted_before = self._predicted(identified, self.config, before=True)
-        result.predicted = self._predicted(identified, self.new_config, before=False)
+        result.config = self.new_config
+        result.predicted_before = self._predicted(identified, self.config, 'before')
+        result.predicted = self._predicted(identified, self.new_config, 'after')
         before, after = result.before, result.after
         result.verified = after.settled and (
             not before.settled or after.settle_s <= before.settle_s * (1.0 + VERIFY_MARGIN))
@@ -387,8 +391,12 @@ class _Cycle:
 
     def _measure(self, label: str) -> Run:
         run = Run(label)
+        starts = self.starts if self.at_start else self.ends
+        targets = self._targets()
+        self.result.moves[label] = {joint: (starts[joint], target)
+                                    for joint, target in zip(self.options.joints, targets)}
         try:
-            measure(self.session, run, self._targets(), (), self.options.max_wait_s,
+            measure(self.session, run, targets, (), self.options.max_wait_s,
                     self.options.joints, self.options.tolerance)
         except MoveRefused as error:
             raise TuneError(str(error)) from None
@@ -504,13 +512,12 @@ class _Cycle:
         return new_values
 
     def _predicted(self, identified: Mapping[str, Any], config: Any,
-                   before: bool) -> Dict[str, float]:
+                   move: str) -> Dict[str, float]:
         """
-        Settle times the identified model predicts for the before or after move (position).
+        Settle times the identified model predicts for the `move` ('before', 'after').
 
         The move is planned as the generator plans it with `config`: the old parameters for
-        the before move, the new ones for the after move (just made: at_start tells its
-        direction; the before move went from the starts to the other ends).
+        the before move, the new ones for the after move.
         """
         from ..core.flexible_axis import FlexibleAxis
         from ..core.metrics import settle_time
@@ -518,10 +525,9 @@ class _Cycle:
         if self.options.signal != 'position':
             return {}
         predicted = {}
-        side = ((self.starts, self.ends) if before or not self.at_start
-                else (self.ends, self.starts))
         for joint in self.options.joints:
-            motion = config.planners[joint].plan(side[0][joint], side[1][joint], 0.0)
+            start, goal = self.result.moves[move][joint]
+            motion = config.planners[joint].plan(start, goal, 0.0)
             axis = FlexibleAxis.from_modes([m.mode() for m in identified[joint].modes])
             predicted[joint] = settle_time(axis, motion, self.options.tolerance)
         return predicted
