@@ -30,6 +30,10 @@
        rosdistro rosdep database checked when this file was written has no python3-ruckig
        (nor ruckig-pip) key, and the ROS "ruckig" package is the C++ library. Install it
        with "pip install ruckig" (requirements.txt does). -->
+  <!-- Recordings (tools/recording.py, `vibration-shaping identify`, the demo's demo.mcap):
+       the PyPI packages rosbags (reading rosbag2 folders and .mcap files) and mcap (writing
+       .mcap), pure Python; pip dependencies like ruckig (requirements.txt installs them; no
+       rosdep key was checked for them). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
