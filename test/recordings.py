@@ -34,14 +34,14 @@ def _array(values):
 
 
 def joint_state(names, stamp_ns, positions, velocities=()):
-    """A JointState stamped at `stamp_ns` (0: unset)."""
+    """Return a JointState stamped at `stamp_ns` (0: unset)."""
     return _T[JOINT_STATE](header=header(stamp_ns), name=list(names),
                            position=_array(positions), velocity=_array(velocities),
                            effort=_array(()))
 
 
 def setpoint(names, stamp_ns, positions, velocities, accelerations):
-    """One point of the trajectory_generator's stream (time_from_start 0)."""
+    """Return one point of the trajectory_generator's stream (time_from_start 0)."""
     point = _T['trajectory_msgs/msg/JointTrajectoryPoint'](
         positions=_array(positions), velocities=_array(velocities),
         accelerations=_array(accelerations), effort=_array(()),
@@ -51,12 +51,12 @@ def setpoint(names, stamp_ns, positions, velocities, accelerations):
 
 
 def serialize(message):
-    """CDR bytes of a rosbags message object."""
+    """Return the CDR bytes of a rosbags message object."""
     return bytes(STORE.serialize_cdr(message, message.__msgtype__))
 
 
 def reliable_qos():
-    """A rosbags Qos as rosbag2 records it for a reliable, volatile, keep-last publisher."""
+    """Return a rosbags Qos as rosbag2 records a reliable, volatile publisher's."""
     from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                     QosReliability, QosTime)
 
@@ -85,7 +85,7 @@ def write_rosbag2(path, storage, topics):
 
 
 def plain(message):
-    """A rosbags message as nested dicts and lists (what mcap-ros2-support encodes)."""
+    """Return a rosbags message as nested dicts and lists (what mcap-ros2-support takes)."""
     if hasattr(message, '__dataclass_fields__'):
         return {name: plain(getattr(message, name)) for name in message.__dataclass_fields__
                 if name != '__msgtype__'}
@@ -111,3 +111,62 @@ def write_foreign_mcap(path, topics):
             writer.write_message(topic, schemas[topics[topic][0]], plain(message),
                                  log_time=time, publish_time=time)
         writer.finish()
+
+
+def simulated_run(path, names, plants, goals, end, noise=2e-5, acceleration_noise=0.01,
+                  seed=1, storage='mcap'):
+    """
+    Record a run as the demo would, simulated by the core: setpoints and the plant's outputs.
+
+    Each joint moves through `goals` ((start s, target), ruckig from rest, the most
+    vibration); /joint_trajectory gets its setpoints at a jittered 500 Hz, and the exact
+    response of `plants` (core FlexibleAxis, simulated on a 1 kHz grid) plus white noise goes
+    to /flexible_axis_sim/deflection (std `noise`) and /flexible_axis_sim/load_acceleration
+    (q1'' = q0'' + e'', std `acceleration_noise`). Stamps are the sample instants; log times
+    lag them by 0.5 to 2 ms. Returns the recording's origin (ns).
+    """
+    from vibration_shaping_ros.core.limits import JointLimits
+    from vibration_shaping_ros.core.methods import MotionPlanner
+
+    rng = np.random.default_rng(seed)
+    planner = MotionPlanner('ruckig', JointLimits(1.5, 4.0, 40.0))
+
+    def actuator(times):
+        p, v, a = np.zeros((3, len(times)))
+        position = 0.0
+        for start, goal in goals:
+            motion = planner.plan(position, goal, start)
+            position = goal
+            after = times >= start
+            p[after], v[after], a[after] = motion.evaluate(times[after])[:3]
+        return p, v, a
+
+    origin = 1_734_000_000 * NS
+    coarse = np.arange(0.0, end, 2e-3)
+    coarse[1:] += rng.uniform(-3e-4, 3e-4, len(coarse) - 1)
+    fine = np.arange(0.0, end, 1e-3)
+    commanded, moved = actuator(coarse), actuator(fine)
+    deflection, acceleration = [], []
+    for plant in plants:
+        response = plant.simulate(fine, *moved, keep_states=True)
+        deflection.append(response.deflection + noise * rng.standard_normal(len(fine)))
+        acceleration.append(moved[2] + plant.deflection_acceleration(response.states, moved[2])
+                            + acceleration_noise * rng.standard_normal(len(fine)))
+    stamps = origin + np.round(fine * NS).astype(np.int64)
+    setpoint_stamps = origin + np.round(coarse * NS).astype(np.int64)
+    count = len(names)
+
+    def states(values):
+        return [(int(s) + 2_000_000, joint_state(names, s, [row[k] for row in values]))
+                for k, s in enumerate(stamps)]
+
+    topics = {
+        '/flexible_axis_sim/deflection': (JOINT_STATE, states(deflection)),
+        '/flexible_axis_sim/load_acceleration': (JOINT_STATE, states(acceleration)),
+        '/joint_trajectory': (JOINT_TRAJECTORY, [
+            (int(s) + 500_000, setpoint(names, s, [commanded[0][k]] * count,
+                                        [commanded[1][k]] * count, [commanded[2][k]] * count))
+            for k, s in enumerate(setpoint_stamps)]),
+    }
+    write_rosbag2(path, storage, topics)
+    return origin

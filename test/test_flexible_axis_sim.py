@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 from scipy.interpolate import BPoly
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from vibration_shaping_ros.core import metrics
 from vibration_shaping_ros.core.flexible_axis import FlexibleAxis

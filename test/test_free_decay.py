@@ -12,7 +12,7 @@ LIMITS = JointLimits(max_velocity=1.5, max_acceleration=6.0, max_jerk=80.0)
 
 
 def setpoint_stream(moves, period=2e-3, end=9.0, seed=3):
-    """A joint's setpoints (t, p, v, a) at a jittered rate for consecutive moves from rest."""
+    """Return the setpoints (t, p, v, a) of a joint moving through `moves`, jittered."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, end, period) + rng.uniform(-0.3e-3, 0.3e-3, int(math.ceil(end / period)))
     p = np.zeros_like(t)

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from recordings import (joint_state, JOINT_STATE, JOINT_TRAJECTORY, NS, serialize, setpoint,
+from recordings import (JOINT_STATE, joint_state, JOINT_TRAJECTORY, NS, serialize, setpoint,
                         write_foreign_mcap, write_rosbag2)
 from vibration_shaping_ros.tools.recording import (McapRecorder, offered_qos_yaml,
                                                    read_joint_signals, read_recording,
@@ -54,15 +54,15 @@ def check_recording(recording, stamps, values, origin=START_NS):
     points = recording.setpoints
     assert set(points) == set(NAMES)
     np.testing.assert_allclose(points['elbow'].times, expected_t[::2], rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(points['elbow'].positions, -0.002 * np.arange(0, len(stamps),
-                                                                                 2))
+    expected_p = -0.002 * np.arange(0, len(stamps), 2)
+    np.testing.assert_array_equal(points['elbow'].positions, expected_p)
     assert np.all(points['elbow'].velocities == -1.0)
     assert np.all(points['shoulder'].accelerations == 0.0)
 
 
 @pytest.fixture(scope='module')
 def bags(tmp_path_factory):
-    """The example written as a rosbag2 folder (mcap, sqlite3) and a foreign bare .mcap."""
+    """Write the example as rosbag2 folders (mcap, sqlite3) and a foreign bare .mcap."""
     root = tmp_path_factory.mktemp('bags')
     topics, stamps, values = example()
     paths = {}

@@ -21,6 +21,7 @@ COMMANDS = {
     'bench': 'benchmarks of the core (and the ROS node)',
     'benchmark': 'settle time of every method on the benchmark cases',
     'figures': "draw the paper's figures as PNG files",
+    'identify': 'modes of each joint from a recording of its free vibration',
 }
 """Subcommand -> one-line help; the module of the same name in tools/ implements it."""
 

@@ -159,8 +159,8 @@ def _check_type(path: Path, topics: Dict[str, str], topic: str, expected: str) -
         raise RecordingError(f'{path}: topic {topic} carries {topics[topic]}, not {expected}')
 
 
-def _joint_signals(messages: Iterable[Tuple[int, Any]]) -> Tuple[Dict[str, Tuple[list, list]],
-                                                                  Optional[int]]:
+def _joint_signals(
+        messages: Iterable[Tuple[int, Any]]) -> Tuple[Dict[str, Tuple[list, list]], Optional[int]]:
     """Per joint the (times ns, values) of JointState positions; and the earliest time."""
     raw: Dict[str, Tuple[list, list]] = {}
     first: Optional[int] = None
