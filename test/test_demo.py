@@ -57,3 +57,35 @@ def test_demo_quick(tmp_path, ros_domain_id):
     png = output / 'deflection.png'
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     assert (output / '.gitignore').read_text().strip().endswith('*')
+    check_recording(output / 'demo.mcap', text)
+
+
+def check_recording(path, text):
+    """demo.mcap holds every message the demo received, readable by an independent reader."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from vibration_shaping_ros.tools.recording import read_recording
+
+    line = next(line for line in text.splitlines() if line.startswith('demo: recorded '))
+    received = {}
+    for item in line.split(': ', 2)[2].split(', '):
+        topic, count = item.rsplit(' ', 1)
+        received[topic] = int(count)
+    assert len(received) == 6 and all(count > 0 for count in received.values()), line
+    assert received['/trajectory_generator/goal'] == 2  # one goal per profile
+    assert received['/flexible_axis_sim/deflection'] > 1000  # 1 kHz for several seconds
+    decoded = {}
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == 'ros2'
+        for _, channel, message, ros_message in reader.iter_decoded_messages():
+            decoded[channel.topic] = decoded.get(channel.topic, 0) + 1
+            if channel.topic == '/flexible_axis_sim/deflection':
+                assert len(ros_message.name) == 4 and len(ros_message.position) == 4
+        statistics = reader.get_summary().statistics
+    assert decoded == received
+    assert statistics.message_count == sum(received.values())
+    recording = read_recording(path)  # the package's reader (rosbags)
+    assert len(recording.signals) == 4 and set(recording.setpoints) == set(recording.signals)
+    assert len(next(iter(recording.signals.values())).times) == received[
+        '/flexible_axis_sim/deflection']

@@ -21,7 +21,12 @@ What it does, entirely through ROS:
      1e-4 in the joints' unit: 0.1 mm on a linear axis, 0.1 mrad on these revolute joints);
   4. writes the deflection of every joint over time, one panel per profile, to
      <output-dir>/deflection.png (default demo_output/, which ignores itself in git);
-  5. stops both nodes with SIGINT and checks that they exit cleanly (status 0).
+  5. records its whole run to <output-dir>/demo.mcap (RECORDED: the goals, the setpoint
+     stream, the planned trajectories, the deflection, the actuator states and the load
+     acceleration) as the serialized messages it receives (tools/recording.py McapRecorder: a
+     file Foxglove, PlotJuggler and `ros2 bag info` open, and `vibration-shaping identify`
+     reads), and prints how many messages each topic got;
+  6. stops both nodes with SIGINT and checks that they exit cleanly (status 0).
 
 "Settled" is judged on what was recorded: |deflection| below the tolerance for QUIET_S
 (more than two periods of the slowest mode) after the move; a profile that does not settle
@@ -53,6 +58,13 @@ PROFILES = (('ruckig', 'ruckig', 'none'), ('damped_jerk', 'damped_jerk', 'none')
 QUICK_PROFILES = (PROFILES[3], PROFILES[0])  # the one that settles first: no carry-over
 GOAL = (0.6, 0.5, 0.8, 1.0)  # one target per joint, in joint_names order (more: 0.5)
 _NS = 1_000_000_000
+RECORDED = (('/trajectory_generator/goal', 'sensor_msgs/msg/JointState'),
+            ('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
+            ('/trajectory_generator/planned_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
+            ('/flexible_axis_sim/deflection', 'sensor_msgs/msg/JointState'),
+            ('/joint_states', 'sensor_msgs/msg/JointState'),
+            ('/flexible_axis_sim/load_acceleration', 'sensor_msgs/msg/JointState'))
+"""Topics written to demo.mcap."""
 
 
 class DemoError(RuntimeError):
@@ -135,7 +147,7 @@ class NodeProcess:
 class Demo:
     """The demo's own ROS node: goals out, deflection, plans and diagnostics in."""
 
-    def __init__(self, context) -> None:
+    def __init__(self, context, recording: Optional[Path] = None) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
         from rclpy.parameter_client import AsyncParameterClient
@@ -159,8 +171,40 @@ class Demo:
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
         self.goal_pub = self.node.create_publisher(JointState, '/trajectory_generator/goal', 10)
         self.parameters = AsyncParameterClient(self.node, 'trajectory_generator')
+        self.recorder = None
+        if recording is not None:
+            self._record(recording, PLANNED_TRAJECTORY_QOS)
         self.executor = make_executor(context)
         self.executor.add_node(self.node)
+
+    def _record(self, path: Path, planned_qos) -> None:
+        """Subscribe to RECORDED as raw bytes and write them to `path` (McapRecorder)."""
+        from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import JointTrajectory
+
+        from .recording import McapRecorder, offered_qos_yaml
+
+        self.recorder = McapRecorder(path)
+        classes = {'sensor_msgs/msg/JointState': JointState,
+                   'trajectory_msgs/msg/JointTrajectory': JointTrajectory}
+        channels: Dict[str, int] = {}
+        clock = self.node.get_clock()
+
+        def writer(topic: str, msgtype: str):
+            def write(data: bytes) -> None:
+                channel = channels.get(topic)
+                if channel is None:  # the first message: its publishers are known by now
+                    offered = [info.qos_profile for info in
+                               self.node.get_publishers_info_by_topic(topic)]
+                    channel = channels[topic] = self.recorder.add_topic(
+                        topic, msgtype, offered_qos_yaml(offered))
+                self.recorder.write(channel, clock.now().nanoseconds, data)
+            return write
+
+        for topic, msgtype in RECORDED:
+            qos = planned_qos if topic.endswith('planned_trajectory') else 2000
+            self.node.create_subscription(classes[msgtype], topic, writer(topic, msgtype), qos,
+                                          raw=True)
 
     def _on_deflection(self, message) -> None:
         if not self.names:
@@ -203,9 +247,11 @@ class Demo:
                                                 position=[float(p) for p in positions]))
 
     def close(self) -> None:
-        """Destroy the node and its executor."""
+        """Destroy the node and its executor; finish the recording."""
         self.executor.shutdown()
         self.node.destroy_node()
+        if self.recorder is not None:
+            self.recorder.close()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -344,7 +390,8 @@ def parse_args(argv: Optional[Sequence[str]]) -> argparse.Namespace:
     parser.add_argument('--quick', action='store_true',
                         help='two profiles and short waits (a smoke test)')
     parser.add_argument('--output-dir', default='demo_output', type=Path,
-                        help='where deflection.png and the node logs go (default demo_output)')
+                        help='where deflection.png, demo.mcap and the node logs go (default '
+                             'demo_output)')
     parser.add_argument('--params-file', default=None,
                         help='parameter file of both nodes (default: the installed '
                              'config/small_arm.yaml)')
@@ -399,7 +446,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain,
                    signal_handler_options=SignalHandlerOptions.NO)
-        demo = Demo(context)
+        demo = Demo(context, output / 'demo.mcap')
         ready = demo.spin_until(
             lambda: (len(demo.samples) > 200 and demo.goal_pub.get_subscription_count() > 0
                      and demo.parameters.services_are_ready() and demo.diagnostics),
@@ -451,6 +498,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     finally:
         if demo is not None:
             demo.close()
+            counts = demo.recorder.counts
+            print(f'demo: recorded {sum(counts.values())} messages to {demo.recorder.path}: '
+                  + ', '.join(f'{topic} {counts.get(topic, 0)}' for topic, _ in RECORDED))
         if context is not None:
             rclpy.try_shutdown(context=context)
         for process in reversed(processes):
