@@ -111,7 +111,7 @@ def _windows(recording: Recording, joint: str, start: float, band_hz: Tuple[floa
     if not decay.windows:
         reasons = '; '.join(decay.skipped) or f'every rest ends before --from {start:g} s'
         raise RuntimeError(f'joint {joint}: no free-decay window long enough ({reasons}); '
-                           f'lower --band FMIN to accept shorter windows')
+                           f'raise --band FMIN to accept shorter windows')
     return list(decay.windows), list(decay.skipped)
 
 
