@@ -24,8 +24,8 @@ modes sorted by frequency (core/identification.py says what each figure is; a sp
 cannot be estimated is null). --write-yaml OUT writes the parameter file fragment
 `/**: ros__parameters: joints: NAME: frequencies_hz / damping_ratios` that the nodes'
 --params-file takes (after the robot's own file: later files win). --plot PNG draws, per
-joint, the spectrum of its longest window with the identified modes marked, and the measured
-decay with the fitted modal response over it.
+joint, the spectrum of its strongest window with the identified modes marked, and the measured
+decays with the fitted modal response over them.
 
 Exit status: 0; 2 for bad arguments or an unreadable INPUT (one line); 1 when the
 identification of a joint is refused (one line naming the joint and the reason).
@@ -185,13 +185,17 @@ def parameter_yaml(results: Dict[str, Tuple[Identification, List[Window]]],
             '--params-file this.yaml\n' + text)
 
 
-def _spectrum(window: Window) -> Tuple[np.ndarray, np.ndarray]:
-    """Hann-windowed FFT magnitude (dB, 0 at its peak) of a window resampled uniformly."""
+def _spectrum(window: Window, offset: float) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    FFT magnitude (dB, 0 at its peak) of a window resampled uniformly, less `offset`.
+
+    No taper: a free decay tapers itself, and a window function would weigh down its start,
+    where most of its energy is.
+    """
     times, values = window
     count = len(times)
     uniform = np.linspace(times[0], times[-1], count)
-    samples = np.interp(uniform, times, values)
-    samples = (samples - samples.mean()) * np.hanning(count)
+    samples = np.interp(uniform, times, values) - offset
     size = 1 << int(math.ceil(math.log2(8 * count)))  # zero-padded: a smooth curve
     magnitude = np.abs(np.fft.rfft(samples, size))
     frequencies = np.fft.rfftfreq(size, (times[-1] - times[0]) / (count - 1))
@@ -210,8 +214,9 @@ def plot(results: Dict[str, Tuple[Identification, List[Window]]], band_hz: Tuple
     axes = figure.subplots(rows, 2, squeeze=False, gridspec_kw={'width_ratios': [1, 1.6]})
     unit = 'deflection' if signal == 'position' else 'acceleration'
     for (joint, (identification, windows)), (left, right) in zip(results.items(), axes):
-        longest = max(windows, key=lambda window: window[0][-1] - window[0][0])
-        frequencies, magnitude = _spectrum(longest)
+        strongest = max(range(len(windows)), key=lambda w: float(np.ptp(windows[w][1])))
+        frequencies, magnitude = _spectrum(windows[strongest],
+                                           identification.fits[strongest].offset)
         shown = frequencies <= 1.2 * band_hz[1]
         left.plot(frequencies[shown], magnitude[shown], color='k', lw=0.9)
         for k, mode in enumerate(identification.modes):
@@ -220,7 +225,7 @@ def plot(results: Dict[str, Tuple[Identification, List[Window]]], band_hz: Tuple
         left.axvspan(0.0, band_hz[0], color='0.9', zorder=0)
         left.set_xlim(0.0, float(frequencies[shown][-1]))
         left.set_ylim(max(-100.0, float(magnitude[shown].min())), 5.0)
-        left.set_title(f'{joint}: spectrum of its longest window', fontsize=9)
+        left.set_title(f'{joint}: spectrum of its strongest decay', fontsize=9)
         left.set_xlabel('frequency (Hz); dashed: identified natural frequencies')
         left.set_ylabel('magnitude (dB)')
         left.grid(alpha=0.3)
