@@ -27,7 +27,12 @@ What it does, entirely through ROS:
      damped_jerk+zv, and prints the identified modes against the true ones and the
      verification move's settle time against the one planned with the exact plant model;
      the before and after moves go to <output-dir>/tune.png;
-  6. stops both nodes with SIGINT and checks that they exit cleanly (status 0).
+  6. records its whole run to <output-dir>/demo.mcap (RECORDED: the goals, the setpoint
+     stream, the planned trajectories, the deflection, the actuator states and the load
+     acceleration) as the serialized messages it receives (tools/recording.py McapRecorder: a
+     file Foxglove, PlotJuggler and `ros2 bag info` open, and `vibration-shaping identify`
+     reads), and prints how many messages each topic got;
+  7. stops both nodes with SIGINT and checks that they exit cleanly (status 0).
 
 "Settled" is judged on what was recorded: |deflection| below the tolerance for QUIET_S
 (more than two periods of the slowest mode) after the move; a profile that does not settle
@@ -61,6 +66,13 @@ TUNE_PLANT = {'shoulder_lift': ((2.15, 0.03), (8.5, 0.07)), 'elbow': ((7.6, 0.06
 QUICK_TUNE_JOINTS = ('elbow',)  # its vibration dies out within a second
 TUNE_NOISE = 1e-6  # rad: the deflection's measurement noise in the tune step (an encoder's)
 TUNE_METHOD = ('damped_jerk', 'zv')  # config/small_arm.yaml's
+RECORDED = (('/trajectory_generator/goal', 'sensor_msgs/msg/JointState'),
+            ('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
+            ('/trajectory_generator/planned_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
+            ('/flexible_axis_sim/deflection', 'sensor_msgs/msg/JointState'),
+            ('/joint_states', 'sensor_msgs/msg/JointState'),
+            ('/flexible_axis_sim/load_acceleration', 'sensor_msgs/msg/JointState'))
+"""Topics written to demo.mcap."""
 
 
 class DemoError(RuntimeError):
@@ -118,6 +130,40 @@ class NodeProcess:
                 status = None
         self._log.close()
         return status
+
+
+# ---------------------------------------------------------------------------------------------
+# recording
+
+
+def record(node, path: Path):
+    """Subscribe `node` to RECORDED as raw bytes written to `path`; return the McapRecorder."""
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    from vibration_shaping_ros.nodes.trajectory_generator import PLANNED_TRAJECTORY_QOS
+    from .recording import McapRecorder, offered_qos_yaml
+
+    recorder = McapRecorder(path)
+    classes = {'sensor_msgs/msg/JointState': JointState,
+               'trajectory_msgs/msg/JointTrajectory': JointTrajectory}
+    channels: Dict[str, int] = {}
+    clock = node.get_clock()
+
+    def writer(topic: str, msgtype: str):
+        def write(data: bytes) -> None:
+            channel = channels.get(topic)
+            if channel is None:  # the first message: its publishers are known by now
+                offered = [info.qos_profile for info in node.get_publishers_info_by_topic(topic)]
+                channel = channels[topic] = recorder.add_topic(topic, msgtype,
+                                                               offered_qos_yaml(offered))
+            recorder.write(channel, clock.now().nanoseconds, data)
+        return write
+
+    for topic, msgtype in RECORDED:
+        qos = PLANNED_TRAJECTORY_QOS if topic.endswith('planned_trajectory') else 2000
+        node.create_subscription(classes[msgtype], topic, writer(topic, msgtype), qos, raw=True)
+    return recorder
 
 
 # ---------------------------------------------------------------------------------------------
@@ -262,7 +308,8 @@ def parse_args(argv: Optional[Sequence[str]]) -> argparse.Namespace:
     parser.add_argument('--quick', action='store_true',
                         help='two profiles and short waits (a smoke test)')
     parser.add_argument('--output-dir', default='demo_output', type=Path,
-                        help='where deflection.png and the node logs go (default demo_output)')
+                        help='where deflection.png, demo.mcap and the node logs go (default '
+                             'demo_output)')
     parser.add_argument('--params-file', default=None,
                         help='parameter file of both nodes (default: the installed '
                              'config/small_arm.yaml)')
@@ -298,6 +345,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     runs: List[Run] = []
     status = 0
     demo = None
+    recorder = None
     context = None
     try:
         params = args.params_file or default_params_file()
@@ -318,6 +366,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         rclpy.init(context=context, domain_id=domain,
                    signal_handler_options=SignalHandlerOptions.NO)
         demo = Session(context)
+        recorder = record(demo.node, output / 'demo.mcap')
         ready = demo.spin_until(
             lambda: (len(demo.samples) > 200 and demo.goal_pub.get_subscription_count() > 0
                      and demo.parameters.services_are_ready() and demo.diagnostics),
@@ -370,6 +419,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     finally:
         if demo is not None:
             demo.close()
+        if recorder is not None:
+            recorder.close()
+            counts = recorder.counts
+            print(f'demo: recorded {sum(counts.values())} messages to {recorder.path}: '
+                  + ', '.join(f'{topic} {counts.get(topic, 0)}' for topic, _ in RECORDED))
         if context is not None:
             rclpy.try_shutdown(context=context)
         for process in reversed(processes):
