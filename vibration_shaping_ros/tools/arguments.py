@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import List, Optional, Tuple
+from typing import List, Optional
 
 from ..core.limits import Mode
 
@@ -25,19 +25,6 @@ def mode(text: str) -> Mode:
         return Mode.parse(text)
     except ValueError as error:
         raise argparse.ArgumentTypeError(str(error)) from None
-
-
-def band(text: str) -> Tuple[float, float]:
-    """Parse a --band option 'LOW:HIGH' (Hz, 0 < LOW < HIGH, finite)."""
-    low, colon, high = text.partition(':')
-    try:
-        edges = (float(low), float(high))
-    except ValueError:
-        edges = None
-    if not colon or edges is None or not (0.0 < edges[0] < edges[1] < math.inf):
-        raise argparse.ArgumentTypeError(f'expected LOW:HIGH in Hz with 0 < LOW < HIGH, got '
-                                         f'{text!r}')
-    return edges
 
 
 def names(text: Optional[str]) -> List[str]:

@@ -172,7 +172,11 @@ def _double(value: float) -> float:
 
 def parameter_yaml(results: Dict[str, Tuple[Identification, List[Window]]],
                    source: str) -> str:
-    """Return the --write-yaml fragment: joints.NAME.frequencies_hz, damping_ratios."""
+    """
+    Return the --write-yaml fragment: joints.NAME.frequencies_hz, damping_ratios.
+
+    `source` completes its first line: "# Modes identified by SOURCE."
+    """
     import yaml
 
     joints = {joint: {'frequencies_hz': [_double(m.frequency_hz) for m in ident.modes],
@@ -180,7 +184,7 @@ def parameter_yaml(results: Dict[str, Tuple[Identification, List[Window]]],
               for joint, (ident, _) in results.items()}
     text = yaml.safe_dump({'/**': {'ros__parameters': {'joints': joints}}},
                           default_flow_style=None, sort_keys=False)
-    return (f'# Modes identified by `vibration-shaping identify` from {source}.\n'
+    return (f'# Modes identified by {source}.\n'
             "# Use after the robot's own parameter file: --params-file robot.yaml "
             '--params-file this.yaml\n' + text)
 
@@ -273,6 +277,7 @@ def run_command(args: argparse.Namespace, out: TextIO) -> None:
     if args.write_yaml:
         path = Path(args.write_yaml)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(parameter_yaml(results, f'{args.input} ({args.topic}, {args.signal})'))
+        path.write_text(parameter_yaml(results, f'`vibration-shaping identify` from '
+                                                f'{args.input} ({args.topic}, {args.signal})'))
     if args.plot:
         plot(results, args.band, args.signal, Path(args.plot))

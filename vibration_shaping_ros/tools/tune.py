@@ -41,10 +41,10 @@ import math
 from pathlib import Path
 import signal
 import threading
-import time
 from typing import Any, Dict, List, Mapping, Optional, Sequence, TextIO, Tuple
 
-from .arguments import band, check_positive, names, UsageError
+from .arguments import check_positive, names, UsageError
+from .identify import band, parameter_yaml
 from .live import (
     columns_of,
     Interrupted,
@@ -70,8 +70,6 @@ MAX_WAIT_S = 30.0
 VERIFY_MARGIN = 0.02
 """The new parameters pass if the verification settles within (1 + this) x the baseline's."""
 DISCOVERY_TIMEOUT_S = 30.0
-ROUND_DIGITS = 6
-"""Significant digits of the frequencies and damping ratios applied and written."""
 _NS = 1_000_000_000
 
 
@@ -338,7 +336,8 @@ class _Cycle:
             raise TuneError(f'{options.generator} refused the identified modes ({refused}); '
                             'its parameters are unchanged')
         self.say('applied with set_parameters_atomically: ' + '; '.join(
-            f'{name} = {value}' for name, value in new_values.items()))
+            f'{name} = [{", ".join(f"{v:.6g}" for v in value)}]'
+            for name, value in new_values.items()))
         self._wait_rest('before the verification move')
         if not wait_still(self.session, still, options.max_wait_s, names=options.joints):
             self.say(f'the response still exceeds {still:g}: it adds to the verification move')
@@ -357,8 +356,12 @@ class _Cycle:
                             'parameters are back')
         self.say('verified: the new parameters stay')
         if options.write_yaml is not None:
-            write_modes_yaml(options.write_yaml, {j: identified[j] for j in options.joints},
-                             f'vibration-shaping tune of {options.generator}')
+            path = Path(options.write_yaml)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(parameter_yaml(
+                {joint: (identified[joint], []) for joint in options.joints},
+                f'`vibration-shaping tune` of {options.generator} ({options.response}, '
+                f'{options.signal}), verified'))
             self.say(f'wrote {options.write_yaml}')
         self._go_home()
 
@@ -499,10 +502,9 @@ class _Cycle:
         new_values = {}
         for joint in self.options.joints:
             modes = identified[joint].modes
-            new_values[joint_parameter(joint, 'frequencies_hz')] = [
-                rounded(m.frequency_hz) for m in modes]
-            new_values[joint_parameter(joint, 'damping_ratios')] = [
-                rounded(m.damping) for m in modes]
+            new_values[joint_parameter(joint, 'frequencies_hz')] = [m.frequency_hz
+                                                                    for m in modes]
+            new_values[joint_parameter(joint, 'damping_ratios')] = [m.damping for m in modes]
         try:
             self.new_config = generator_config_from_values({**self.values, **new_values})
         except ParameterError as error:
@@ -592,11 +594,6 @@ class _Cycle:
 # output
 
 
-def rounded(value: float, digits: int = ROUND_DIGITS) -> float:
-    """Return `value` rounded to `digits` significant digits."""
-    return float(f'{value:.{digits}g}')
-
-
 def describe_modes(modes: Sequence[Any]) -> str:
     """'2.1003 Hz (+-0.0004) z 0.0250 (+-0.0003), ...' of IdentifiedMode objects."""
     return ', '.join(f'{m.frequency_hz:.5g} Hz (+-{m.frequency_std_hz:.2g}) z {m.damping:.4g} '
@@ -628,26 +625,3 @@ def report(result: TuneResult, options: TuneOptions) -> str:
                          f'{settle_text:>12}{model_text:>11}  '
                          + ', '.join(f'{m.frequency_hz:.5g} {m.damping:.4g}' for m in modes))
     return '\n'.join(lines)
-
-
-def _yaml_double(value: float) -> str:
-    """Write a double as YAML that a ROS parameter file reads as a double (with a point)."""
-    text = repr(float(value))
-    if 'e' in text and '.' not in text.split('e')[0]:
-        mantissa, exponent = text.split('e')
-        text = f'{mantissa}.0e{exponent}'
-    return text
-
-
-def write_modes_yaml(path: Path, identified: Mapping[str, Any], source: str) -> None:
-    """Write the identified modes per joint as a `/**` parameter file fragment."""
-    lines = [f'# modes identified by {source}, {time.strftime("%Y-%m-%d %H:%M:%S")}',
-             '/**:', '  ros__parameters:', '    joints:']
-    for joint, found in identified.items():
-        frequencies = ', '.join(_yaml_double(rounded(m.frequency_hz)) for m in found.modes)
-        dampings = ', '.join(_yaml_double(rounded(m.damping)) for m in found.modes)
-        lines += [f'      {joint}:', f'        frequencies_hz: [{frequencies}]',
-                  f'        damping_ratios: [{dampings}]']
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text('\n'.join(lines) + '\n')
