@@ -221,6 +221,12 @@ def test_refusals_say_why():
     for windows, reason in cases:
         with pytest.raises(IdentificationError, match=reason):
             identify(windows, band=(1.0, 100.0))
+    hum = closed_form(t, [(50.0, 0.0, 1.0, 0.3)])
+    hum += 0.01 * np.random.default_rng(62).standard_normal(len(t))
+    with pytest.raises(IdentificationError, match='no decaying mode'):   # sustained: no mode
+        identify([(t, hum)])
+    with pytest.raises(IdentificationError, match='at most 39.99 Hz'):
+        identify([(t[::10] * 1.0001, good[::10])], band=(1.0, 40.0))
     noisy_t, noisy_y = noisy((Mode(10.0, 0.02),), (1.0,), np.random.default_rng(61))
     with pytest.raises(IdentificationError, match='peak SNR 4.* below min_snr_db = 60'):
         identify([(noisy_t, noisy_y)], min_snr_db=60.0)

@@ -25,8 +25,9 @@ Method (per window, then combined):
    exponential over a shifted interval is the same exponential with another complex
    amplitude, so the poles are kept (exactly on uniform samples, to the interpolation error on
    jittered ones) while content above the grid's Nyquist frequency is attenuated (zero at
-   it). r keeps the grid at <= MAX_PENCIL_SAMPLES points and its rate >= RATE_FACTOR times
-   the band's upper edge. These poles are only a start.
+   it). r = n / MAX_PENCIL_SAMPLES (rounded up), but the grid's rate stays >= RATE_FACTOR
+   times the band's upper edge; a grid still longer is cut to its first MAX_PENCIL_SAMPLES
+   points (the decay's strongest part). These poles are only a start.
 2. Refinement by nonlinear least squares (scipy.optimize.least_squares, Levenberg-Marquardt,
    analytic Jacobian) of the model above on the TRUE sample instants, jittered or not: the
    maximum-likelihood estimate for white Gaussian noise, which reaches the Cramer-Rao bound
@@ -35,11 +36,14 @@ Method (per window, then combined):
 3. Model order from the data: for K = 1..max_modes, the pencil of order 2K + 1 (K pole pairs
    and the constant; higher orders when it gives fewer than K valid poles, keeping the K of
    most energy) starts a K-mode fit; spurious modes are dropped from it and it is refitted
-   until every mode decays (s > 0, wd > 0, so 0 < z < 1), lies in the band and holds at least
-   `min_share` of the signal's amplitude. Among these fits and the constant alone, the
-   Bayesian information criterion n ln(RSS / n) + (4K + 1) ln n picks the number of modes
-   (RSS floored at (1e-9 of the signal's range or peak)^2 per sample, so that noiseless
-   records do not reward fitting round-off).
+   until every mode oscillates and decays (wd > 0 and s > 0, so 0 < z < 1, with s above
+   DECAY_SIGNIFICANCE standard errors: a sustained oscillation is no mode), lies in the band
+   (BAND_MARGIN) and holds at least `min_share` of the signal's amplitude. Among these fits and
+   the constant alone, the Bayesian information criterion n ln(RSS / n) + (4K + 1) ln n picks
+   the number of modes (RSS floored at (1e-9 of the signal's range or peak)^2 per sample, so
+   that noiseless records do not reward fitting round-off). The search stops after STOP_AFTER
+   orders in a row that lower the criterion by less than 1; its fits are budgeted
+   (SEARCH_EVALUATIONS, SEARCH_TOLERANCE) and the chosen one is run to convergence.
 4. Several windows: the modes of each window are matched by frequency (the window with the
    most modes as the seed) and one fit with shared poles and per-window amplitudes, phases and
    constants gives the estimate; the spread is the std (ddof 1) across the windows of each
@@ -116,6 +120,10 @@ SAMPLES_PER_PARAMETER = 8
 
 MAX_PENCIL_SAMPLES = 1000
 """Most points of the uniform grid the pencil runs on (its cost grows as n^3)."""
+
+DECAY_SIGNIFICANCE = 3.0
+"""A mode's decay rate s must exceed this many standard errors: a sustained oscillation (mains
+hum, a limit cycle) is not a decaying mode."""
 
 BAND_MARGIN = 0.05
 """Relative margin by which a mode may lie outside the band and be kept (a mode on an edge is
@@ -230,12 +238,17 @@ class _Data:
 
 @dataclass
 class _Fit:
-    """Shared poles s, wd (K,), per-window linear parts (W, 1 + 2K): c, a_1..a_K, b_1..b_K."""
+    """
+    Shared poles s, wd (K,), per-window linear parts (W, 1 + 2K): c, a_1..a_K, b_1..b_K.
+
+    `rss` per window; `decay_std` the standard error of each s (linearised at the fit).
+    """
 
     decay: np.ndarray
     damped: np.ndarray
     linear: np.ndarray
     rss: np.ndarray
+    decay_std: np.ndarray
 
     @property
     def count(self) -> int:
@@ -338,6 +351,7 @@ def _refine(data: _Data, decay: np.ndarray, damped: np.ndarray, search: bool = F
     decay = np.asarray(decay, dtype=float)
     damped = np.asarray(damped, dtype=float)
     linear = _linear_fit(data, decay, damped)
+    decay_std = np.zeros(len(decay))
     if len(decay):
         problem = _Problem(data, len(decay))
         x0 = np.concatenate([decay, damped, linear.ravel()])
@@ -346,13 +360,26 @@ def _refine(data: _Data, decay: np.ndarray, damped: np.ndarray, search: bool = F
             result = least_squares(problem.residuals, x0, jac=problem.jacobian, method='lm',
                                    x_scale='jac', ftol=tol, xtol=tol, gtol=tol,
                                    max_nfev=SEARCH_EVALUATIONS if search else None)
+        decay_std = np.full(len(decay), np.inf)
         if np.all(np.isfinite(result.x)):
             decay, damped, linear = (part.copy() for part in problem.unpack(result.x))
+            decay_std = _standard_errors(result.jac, 2.0 * result.cost)[:len(decay)]
         k = len(decay)
         flip = damped < 0.0                    # wd -> -wd with b -> -b is the same model
         damped[flip] *= -1.0
         linear[:, 1 + k:][:, flip] *= -1.0
-    return _Fit(decay, damped, linear, _rss(data, decay, damped, linear))
+    return _Fit(decay, damped, linear, _rss(data, decay, damped, linear), decay_std)
+
+
+def _standard_errors(jac: np.ndarray, rss: float) -> np.ndarray:
+    """Return the parameters' standard errors sqrt(diag(sigma^2 (J^T J)^-1))."""
+    rows, cols = jac.shape
+    norms = np.linalg.norm(jac, axis=0)
+    norms[norms == 0.0] = 1.0
+    scaled = jac / norms
+    with np.errstate(invalid='ignore', divide='ignore'):
+        cov = np.linalg.pinv(scaled.T @ scaled) / np.outer(norms, norms)
+        return np.sqrt(np.maximum(np.diag(cov), 0.0) * rss / max(rows - cols, 1))
 
 
 def _frequency(decay: np.ndarray, damped: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -369,8 +396,9 @@ def _valid(decay: np.ndarray, damped: np.ndarray, band: Tuple[float, float]) -> 
 
 
 def _kept(fit: _Fit, band: Tuple[float, float], min_share: float) -> np.ndarray:
-    """Modes that are not spurious: decaying, in the band, holding at least `min_share`."""
-    return _valid(fit.decay, fit.damped, band) & (fit.shares() >= min_share)
+    """Modes that are not spurious: decaying (significantly), in the band, >= `min_share`."""
+    return (_valid(fit.decay, fit.damped, band) & (fit.shares() >= min_share)
+            & (fit.decay > DECAY_SIGNIFICANCE * fit.decay_std))
 
 
 def _clean(data: _Data, fit: _Fit, band: Tuple[float, float], min_share: float,
@@ -392,11 +420,12 @@ def _uniform(tau: np.ndarray, values: np.ndarray, band_high: float) -> Tuple[np.
     ratio = max(1, min(math.ceil(n / MAX_PENCIL_SAMPLES),
                        math.floor(1.0 / (dt * RATE_FACTOR * band_high))))
     if ratio == 1:
-        return np.interp(dt * np.arange(n), tau, values), dt
+        return np.interp(dt * np.arange(min(n, MAX_PENCIL_SAMPLES)), tau, values), dt
     step = ratio * dt
     integral = np.concatenate([[0.0], np.cumsum(0.5 * (values[1:] + values[:-1])
                                                 * np.diff(tau))])
-    edges = step * np.arange(int(tau[-1] / step * (1.0 + 1e-12)) + 1)
+    edges = step * np.arange(min(int(tau[-1] / step * (1.0 + 1e-12)),
+                                 MAX_PENCIL_SAMPLES + 2) + 1)
     means = np.diff(np.interp(edges, tau, integral)) / step
     return 0.25 * (means[:-2] + 2.0 * means[1:-1] + means[2:]), step
 
@@ -603,9 +632,9 @@ def _prepare(windows: Sequence[Tuple[ArrayLike, ArrayLike]], band: Tuple[float, 
         rate = (len(t) - 1) / duration
         if rate < RATE_FACTOR * band[1]:
             raise IdentificationError(
-                f'window {index}: sampling rate {rate:.4g} Hz is below {RATE_FACTOR:g} x the '
+                f'window {index}: sampling rate {rate:.5g} Hz is below {RATE_FACTOR:g} x the '
                 f"band's upper edge {band[1]:g} Hz: lower band[1] to at most "
-                f'{rate / RATE_FACTOR:.4g} Hz')
+                f'{math.floor(100.0 * rate / RATE_FACTOR) / 100.0:g} Hz')
         data.taus.append(t - t[0])
         data.values.append(y)
         data.starts.append(float(t[0]))
@@ -672,7 +701,8 @@ def identify(windows: Sequence[Tuple[ArrayLike, ArrayLike]], *, signal: str = 'p
     order = np.argsort(np.hypot(fit.decay, fit.damped), kind='stable')
     k = fit.count
     fit = _Fit(fit.decay[order], fit.damped[order],
-               fit.linear[:, np.concatenate([[0], 1 + order, 1 + k + order])], fit.rss)
+               fit.linear[:, np.concatenate([[0], 1 + order, 1 + k + order])], fit.rss,
+               fit.decay_std[order])
     snrs, noises = _peak_snr(data, fit)
     worst = int(np.argmin(snrs))
     if snrs[worst] < min_snr_db:
