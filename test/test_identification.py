@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from vibration_shaping_ros.core import identification
 from vibration_shaping_ros.core.flexible_axis import FlexibleAxis
 from vibration_shaping_ros.core.identification import (
     IdentificationError, IdentifiedMode, identify)
@@ -185,14 +186,18 @@ def test_bootstrap_spread_matches_the_observed_spread():
     assert np.all((0.5 < ratio) & (ratio < 2.0)), ratio
 
 
-def test_noise_alone_is_refused_and_one_noisy_mode_gains_no_extra_mode():
-    rng = np.random.default_rng(41)
+@pytest.mark.parametrize('decay_test', [True, False])
+def test_noise_alone_is_refused_and_one_noisy_mode_gains_no_extra_mode(decay_test, monkeypatch):
+    """Both guards hold alone: the information criterion, and the decay's significance."""
+    if not decay_test:
+        monkeypatch.setattr(identification, 'DECAY_SIGNIFICANCE', -math.inf)
+    options = {'bootstrap': 0, 'min_share': 0.0}
     t = np.arange(3000) / 1000.0
-    with pytest.raises(IdentificationError, match='no decaying mode'):
-        identify([(t, rng.standard_normal(len(t)))])
-    for seed in range(3):
+    for seed in range(4):
+        with pytest.raises(IdentificationError, match='no decaying mode'):
+            identify([(t, np.random.default_rng(seed).standard_normal(len(t)))], **options)
         tau, values = noisy((Mode(12.0, 0.04),), (1.0,), np.random.default_rng(seed))
-        assert len(identify([(tau, values)], bootstrap=0).modes) == 1
+        assert len(identify([(tau, values)], **options).modes) == 1
 
 
 def test_two_modes_20_percent_apart_are_resolved_in_10_periods():
