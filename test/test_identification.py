@@ -171,6 +171,24 @@ def test_several_windows_combine_and_their_spread_is_the_std_across_windows():
     assert [fit.start for fit in result.fits] == [0.0, 10.0, 20.0, 30.0]
 
 
+def test_a_mode_missing_from_a_window_is_spread_over_the_windows_holding_it():
+    rng = np.random.default_rng(22)
+    both = (Mode(5.0, 0.02), Mode(17.0, 0.05))
+    a, c = (noisy(both, amps, rng) for amps in ((0.7, 0.3), (0.5, 0.5)))
+    b = noisy(both[:1], (1.0,), rng)                       # the 17 Hz mode is not excited
+    result = identify([a, b, c])
+    singles = [identify([w], bootstrap=0).modes for w in (a, b, c)]
+    assert [len(s) for s in singles] == [2, 1, 2]
+    assert result.modes[0].frequency_std_hz == pytest.approx(
+        np.std([s[0].frequency_hz for s in singles], ddof=1), rel=1e-3)
+    assert result.modes[1].frequency_std_hz == pytest.approx(
+        np.std([singles[0][1].frequency_hz, singles[2][1].frequency_hz], ddof=1), rel=1e-3)
+    # held by one window only: that window's bootstrap, as identify([a]) reports it
+    alone = identify([a, b]).modes[1]
+    assert alone.frequency_std_hz == pytest.approx(identify([a]).modes[1].frequency_std_hz,
+                                                   rel=0.05)
+
+
 def test_bootstrap_spread_matches_the_observed_spread():
     """One window: the residual bootstrap std within a factor 2 of the std over 30 trials."""
     mode = Mode(10.0, 0.03)

@@ -46,12 +46,13 @@ Method (per window, then combined):
    (SEARCH_EVALUATIONS, SEARCH_TOLERANCE) and the chosen one is run to convergence.
 4. Several windows: the modes of each window are matched by frequency (the window with the
    most modes as the seed) and one fit with shared poles and per-window amplitudes, phases and
-   constants gives the estimate; the spread is the std (ddof 1) across the windows of each
-   window's own fit started there. With one window the spread is a residual bootstrap
-   (`bootstrap` replicates: the fitted model plus resampled, centred and rescaled residuals,
-   each refitted by Gauss-Newton from the fit; it assumes white noise). Both spreads are the
-   spread of ONE window's estimate; the combined estimate's standard error is about
-   std / sqrt(windows).
+   constants gives the estimate; a mode's spread is the std (ddof 1) across the windows that
+   hold it (>= `min_share` of the window's amplitude), each window refitted alone with its
+   modes from there. With one window (or a mode only one window holds) the spread is a
+   residual bootstrap (`bootstrap` replicates: the fitted model plus resampled, centred and
+   rescaled residuals, each refitted by Gauss-Newton from the fit; it assumes white noise).
+   Both are the spread of ONE window's estimate; the combined estimate's standard error is
+   about std / sqrt(windows holding the mode).
 
 Signal types. 'position' is the deflection (load encoder minus command): at rest it settles to
 a constant (static deflection, encoder offset). 'acceleration' is an accelerometer on the link:
@@ -164,7 +165,8 @@ class IdentifiedMode:
     the windows; the shares of one identification sum to 1), `phase` (rad) the deflection's
     phase at the first window's start (module docstring: both are the deflection's for either
     signal type). `frequency_std_hz` and `damping_std` are the spread of one window's estimate:
-    std across the windows, or a residual bootstrap with one window.
+    std across the windows holding the mode, or a residual bootstrap with one window (nan with
+    bootstrap < 2).
     """
 
     frequency_hz: float
@@ -582,20 +584,42 @@ def _bootstrap(data: _Data, fit: _Fit, count: int,
     return np.std(freq[ok], axis=0, ddof=1), np.std(damping[ok], axis=0, ddof=1)
 
 
-def _spread(data: _Data, fit: _Fit, bootstrap: int,
+def _spread(data: _Data, fit: _Fit, bootstrap: int, min_share: float,
             rng: np.random.Generator) -> Tuple[np.ndarray, np.ndarray]:
-    """Std of f and z of one window's estimate: across windows, else by bootstrap."""
-    windows = len(data.taus)
-    if windows == 1:
-        if bootstrap < 2:
-            return np.full(fit.count, np.nan), np.full(fit.count, np.nan)
-        return _bootstrap(data, fit, bootstrap, rng)
-    estimates = [_frequency(one.decay, one.damped)
-                 for one in (_refine(data.subset(w), fit.decay, fit.damped)
-                             for w in range(windows))]
-    freq = np.array([e[0] for e in estimates])
-    damping = np.array([e[1] for e in estimates])
-    return np.std(freq, axis=0, ddof=1), np.std(damping, axis=0, ddof=1)
+    """
+    Std of f and z of one window's estimate, per mode.
+
+    Across the windows that hold the mode (>= min_share of the window's amplitude), each
+    refitted alone with the modes it holds; a mode held by one window only gets that window's
+    bootstrap (nan with bootstrap < 2).
+    """
+    k = fit.count
+    amplitudes = fit.amplitudes()
+    held = amplitudes >= min_share * amplitudes.sum(axis=1, keepdims=True)
+    if len(data.taus) == 1:
+        held[:] = False
+    freq = np.full(held.shape, np.nan)
+    damping = np.full(held.shape, np.nan)
+    for w, modes in enumerate(held):
+        if np.any(modes):
+            one = _refine(data.subset(w), fit.decay[modes], fit.damped[modes])
+            freq[w, modes], damping[w, modes] = _frequency(one.decay, one.damped)
+    counts = held.sum(axis=0)
+    freq_std, damping_std = np.full(k, np.nan), np.full(k, np.nan)
+    for i in np.flatnonzero(counts >= 2):
+        freq_std[i] = np.std(freq[held[:, i], i], ddof=1)
+        damping_std[i] = np.std(damping[held[:, i], i], ddof=1)
+    alone = np.flatnonzero(counts < 2)
+    if len(alone) and bootstrap >= 2:
+        w = int(np.argmax(amplitudes[:, alone].sum(axis=1))) if len(data.taus) > 1 else 0
+        modes = held[w] | np.isin(np.arange(k), alone)
+        one = _refine(data.subset(w), fit.decay[modes], fit.damped[modes])
+        boot_f, boot_z = _bootstrap(data.subset(w), one, bootstrap, rng)
+        index = np.flatnonzero(modes)
+        for i in alone:
+            j = int(np.flatnonzero(index == i)[0])
+            freq_std[i], damping_std[i] = boot_f[j], boot_z[j]
+    return freq_std, damping_std
 
 
 # --------------------------------------------------------------------------- checks
@@ -709,7 +733,8 @@ def identify(windows: Sequence[Tuple[ArrayLike, ArrayLike]], *, signal: str = 'p
         raise IdentificationError(
             f'window {worst}: peak SNR {snrs[worst]:.1f} dB is below min_snr_db = '
             f'{min_snr_db:g} dB: the decay is too weak against the noise')
-    freq_std, damping_std = _spread(data, fit, int(bootstrap), np.random.default_rng(seed))
+    freq_std, damping_std = _spread(data, fit, int(bootstrap), min_share,
+                                    np.random.default_rng(seed))
     return _result(data, fit, signal, snrs, noises, freq_std, damping_std)
 
 
