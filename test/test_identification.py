@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from vibration_shaping_ros.core import identification
 from vibration_shaping_ros.core.flexible_axis import FlexibleAxis
 from vibration_shaping_ros.core.identification import (
     IdentificationError, IdentifiedMode, identify)
@@ -170,6 +171,24 @@ def test_several_windows_combine_and_their_spread_is_the_std_across_windows():
     assert [fit.start for fit in result.fits] == [0.0, 10.0, 20.0, 30.0]
 
 
+def test_a_mode_missing_from_a_window_is_spread_over_the_windows_holding_it():
+    rng = np.random.default_rng(22)
+    both = (Mode(5.0, 0.02), Mode(17.0, 0.05))
+    a, c = (noisy(both, amps, rng) for amps in ((0.7, 0.3), (0.5, 0.5)))
+    b = noisy(both[:1], (1.0,), rng)                       # the 17 Hz mode is not excited
+    result = identify([a, b, c])
+    singles = [identify([w], bootstrap=0).modes for w in (a, b, c)]
+    assert [len(s) for s in singles] == [2, 1, 2]
+    assert result.modes[0].frequency_std_hz == pytest.approx(
+        np.std([s[0].frequency_hz for s in singles], ddof=1), rel=1e-3)
+    assert result.modes[1].frequency_std_hz == pytest.approx(
+        np.std([singles[0][1].frequency_hz, singles[2][1].frequency_hz], ddof=1), rel=1e-3)
+    # held by one window only: that window's bootstrap, as identify([a]) reports it
+    alone = identify([a, b]).modes[1]
+    assert alone.frequency_std_hz == pytest.approx(identify([a]).modes[1].frequency_std_hz,
+                                                   rel=0.05)
+
+
 def test_bootstrap_spread_matches_the_observed_spread():
     """One window: the residual bootstrap std within a factor 2 of the std over 30 trials."""
     mode = Mode(10.0, 0.03)
@@ -185,14 +204,18 @@ def test_bootstrap_spread_matches_the_observed_spread():
     assert np.all((0.5 < ratio) & (ratio < 2.0)), ratio
 
 
-def test_noise_alone_is_refused_and_one_noisy_mode_gains_no_extra_mode():
-    rng = np.random.default_rng(41)
+@pytest.mark.parametrize('decay_test', [True, False])
+def test_noise_alone_is_refused_and_one_noisy_mode_gains_no_extra_mode(decay_test, monkeypatch):
+    """Both guards hold alone: the information criterion, and the decay's significance."""
+    if not decay_test:
+        monkeypatch.setattr(identification, 'DECAY_SIGNIFICANCE', -math.inf)
+    options = {'bootstrap': 0, 'min_share': 0.0}
     t = np.arange(3000) / 1000.0
-    with pytest.raises(IdentificationError, match='no decaying mode'):
-        identify([(t, rng.standard_normal(len(t)))])
-    for seed in range(3):
+    for seed in range(4):
+        with pytest.raises(IdentificationError, match='no decaying mode'):
+            identify([(t, np.random.default_rng(seed).standard_normal(len(t)))], **options)
         tau, values = noisy((Mode(12.0, 0.04),), (1.0,), np.random.default_rng(seed))
-        assert len(identify([(tau, values)], bootstrap=0).modes) == 1
+        assert len(identify([(tau, values)], **options).modes) == 1
 
 
 def test_two_modes_20_percent_apart_are_resolved_in_10_periods():
@@ -221,6 +244,12 @@ def test_refusals_say_why():
     for windows, reason in cases:
         with pytest.raises(IdentificationError, match=reason):
             identify(windows, band=(1.0, 100.0))
+    hum = closed_form(t, [(50.0, 0.0, 1.0, 0.3)])
+    hum += 0.01 * np.random.default_rng(62).standard_normal(len(t))
+    with pytest.raises(IdentificationError, match='no decaying mode'):   # sustained: no mode
+        identify([(t, hum)])
+    with pytest.raises(IdentificationError, match='at most 39.99 Hz'):
+        identify([(t[::10] * 1.0001, good[::10])], band=(1.0, 40.0))
     noisy_t, noisy_y = noisy((Mode(10.0, 0.02),), (1.0,), np.random.default_rng(61))
     with pytest.raises(IdentificationError, match='peak SNR 4.* below min_snr_db = 60'):
         identify([(noisy_t, noisy_y)], min_snr_db=60.0)
