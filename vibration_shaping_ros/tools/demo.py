@@ -16,63 +16,67 @@ What it does, entirely through ROS:
      there and back: the plant is linear, the direction does not matter), and records
      /flexible_axis_sim/deflection;
   3. prints per profile the move duration (the generator's diagnostics), the residual
-     vibration (peak |deflection| of any joint after the move ended) and the settle time
+     vibration (peak |deflection| of any joint after its motion ended) and the settle time
      (from the goal until the move ended and every |deflection| stays below the tolerance,
      1e-4 in the joints' unit: 0.1 mm on a linear axis, 0.1 mrad on these revolute joints);
   4. writes the deflection of every joint over time, one panel per profile, to
      <output-dir>/deflection.png (default demo_output/, which ignores itself in git);
-  5. stops both nodes with SIGINT and checks that they exit cleanly (status 0).
+  5. tune (tune_step): gives the simulator a plant 13 to 17 % off the generator's model for
+     shoulder_lift (two modes) and elbow (TUNE_PLANT, through its set_parameters_atomically),
+     runs one `vibration-shaping tune` cycle on them (tools/tune.py) with the YAML's
+     damped_jerk+zv, and prints the identified modes against the true ones and the
+     verification move's settle time against the one planned with the exact plant model;
+     the before and after moves go to <output-dir>/tune.png;
+  6. records its whole run to <output-dir>/demo.mcap (RECORDED: the goals, the setpoint
+     stream, the planned trajectories, the deflection, the actuator states and the load
+     acceleration) as the serialized messages it receives (tools/recording.py McapRecorder: a
+     file Foxglove, PlotJuggler and `ros2 bag info` open, and `vibration-shaping identify`
+     reads), and prints how many messages each topic got;
+  7. stops both nodes with SIGINT and checks that they exit cleanly (status 0).
 
 "Settled" is judged on what was recorded: |deflection| below the tolerance for QUIET_S
 (more than two periods of the slowest mode) after the move; a profile that does not settle
-within the time allowed is reported as "> N s". --quick: two profiles, short waits (a smoke
-test). Exit status: 0 when everything ran, 1 otherwise.
+within the time allowed is reported as "> N s". --quick: two profiles, short waits, a short
+tune of the elbow alone (a smoke test). Exit status: 0 when everything ran, 1 otherwise.
 """
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass, field
-import math
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence
 
 from .executables import find_executable, PACKAGE
+from .live import measure, NodeError, Run, Session, TOLERANCE, wait_still
 
 EXECUTABLES = ('flexible_axis_sim', 'trajectory_generator')
-TOLERANCE = 1e-4
-QUIET_S = 1.0
 STILL = TOLERANCE / 10  # the plant counts as still below this: a new move may start
 PROFILES = (('ruckig', 'ruckig', 'none'), ('damped_jerk', 'damped_jerk', 'none'),
             ('jerk_limited', 'jerk_limited', 'none'), ('ruckig+zvd', 'ruckig', 'zvd'),
             ('auto', 'auto', 'none'))
 QUICK_PROFILES = (PROFILES[3], PROFILES[0])  # the one that settles first: no carry-over
 GOAL = (0.6, 0.5, 0.8, 1.0)  # one target per joint, in joint_names order (more: 0.5)
-_NS = 1_000_000_000
+#: The tune step's plant: modes 13 to 17 % off the generator's model (2.5, 9.8 Hz; 6.5 Hz in
+#: config/small_arm.yaml), damping higher, as (frequency Hz, damping ratio) per mode.
+TUNE_PLANT = {'shoulder_lift': ((2.15, 0.03), (8.5, 0.07)), 'elbow': ((7.6, 0.06),)}
+QUICK_TUNE_JOINTS = ('elbow',)  # its vibration dies out within a second
+TUNE_NOISE = 1e-6  # rad: the deflection's measurement noise in the tune step (an encoder's)
+TUNE_METHOD = ('damped_jerk', 'zv')  # config/small_arm.yaml's
+RECORDED = (('/trajectory_generator/goal', 'sensor_msgs/msg/JointState'),
+            ('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
+            ('/trajectory_generator/planned_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
+            ('/flexible_axis_sim/deflection', 'sensor_msgs/msg/JointState'),
+            ('/joint_states', 'sensor_msgs/msg/JointState'),
+            ('/flexible_axis_sim/load_acceleration', 'sensor_msgs/msg/JointState'))
+"""Topics written to demo.mcap."""
 
 
 class DemoError(RuntimeError):
     """Something the demo cannot go on without; the message says what."""
-
-
-@dataclass
-class Run:
-    """One profile's move as recorded through ROS (times in s since the goal was accepted)."""
-
-    label: str
-    goal_ns: int = 0
-    duration_s: float = math.nan
-    skipped: Optional[str] = None
-    times: List[float] = field(default_factory=list)
-    deflections: List[Sequence[float]] = field(default_factory=list)
-    residual: float = math.nan
-    residual_joint: str = ''
-    settle_s: float = math.nan
-    settled: bool = False
 
 
 # ---------------------------------------------------------------------------------------------
@@ -129,157 +133,117 @@ class NodeProcess:
 
 
 # ---------------------------------------------------------------------------------------------
-# talking to the nodes
+# recording
 
 
-class Demo:
-    """The demo's own ROS node: goals out, deflection, plans and diagnostics in."""
+def record(node, path: Path):
+    """Subscribe `node` to RECORDED as raw bytes written to `path`; return the McapRecorder."""
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
 
-    def __init__(self, context) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.node import Node
-        from rclpy.parameter_client import AsyncParameterClient
-        from sensor_msgs.msg import JointState
-        from trajectory_msgs.msg import JointTrajectory
+    from vibration_shaping_ros.nodes.trajectory_generator import PLANNED_TRAJECTORY_QOS
+    from .recording import McapRecorder, offered_qos_yaml
 
-        from vibration_shaping_ros.nodes.runtime import make_executor
-        from vibration_shaping_ros.nodes.trajectory_generator import PLANNED_TRAJECTORY_QOS
+    recorder = McapRecorder(path)
+    classes = {'sensor_msgs/msg/JointState': JointState,
+               'trajectory_msgs/msg/JointTrajectory': JointTrajectory}
+    channels: Dict[str, int] = {}
+    clock = node.get_clock()
 
-        self.context = context
-        self.node = Node('vibration_shaping_demo', context=context)
-        self.names: List[str] = []
-        self.samples: List[Tuple[int, Tuple[float, ...]]] = []
-        self.plans: List[JointTrajectory] = []
-        self.diagnostics: Dict[str, str] = {}
-        self._joint_state = JointState
-        self.node.create_subscription(JointState, '/flexible_axis_sim/deflection',
-                                      self._on_deflection, 2000)
-        self.node.create_subscription(JointTrajectory, '/trajectory_generator/planned_trajectory',
-                                      self.plans.append, PLANNED_TRAJECTORY_QOS)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
-        self.goal_pub = self.node.create_publisher(JointState, '/trajectory_generator/goal', 10)
-        self.parameters = AsyncParameterClient(self.node, 'trajectory_generator')
-        self.executor = make_executor(context)
-        self.executor.add_node(self.node)
+    def writer(topic: str, msgtype: str):
+        def write(data: bytes) -> None:
+            channel = channels.get(topic)
+            if channel is None:  # the first message: its publishers are known by now
+                offered = [info.qos_profile for info in node.get_publishers_info_by_topic(topic)]
+                channel = channels[topic] = recorder.add_topic(topic, msgtype,
+                                                               offered_qos_yaml(offered))
+            recorder.write(channel, clock.now().nanoseconds, data)
+        return write
 
-    def _on_deflection(self, message) -> None:
-        if not self.names:
-            self.names = list(message.name)
-        stamp = message.header.stamp.sec * _NS + message.header.stamp.nanosec
-        self.samples.append((stamp, tuple(message.position)))
-
-    def _on_diagnostics(self, message) -> None:
-        for status in message.status:
-            if status.name.startswith('trajectory_generator'):
-                self.diagnostics = {kv.key: kv.value for kv in status.values}
-
-    def spin_until(self, predicate, timeout: float, processes: Sequence[NodeProcess] = ()):
-        """Spin until `predicate()` holds (True) or `timeout` s pass (False)."""
-        deadline = time.monotonic() + timeout
-        while True:
-            if predicate():
-                return True
-            for process in processes:
-                if not process.alive():
-                    raise DemoError(f'{process.name} exited early:\n{process.output()}')
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def set_method(self, profile: str, shaper: str, timeout: float = 10.0) -> Optional[str]:
-        """Set the generator's profile and shaper; return the refusal reason, None if done."""
-        from rclpy.parameter import Parameter
-
-        future = self.parameters.set_parameters_atomically(
-            [Parameter('profile', value=profile), Parameter('shaper', value=shaper)])
-        if not self.spin_until(future.done, timeout):
-            raise DemoError('trajectory_generator did not answer set_parameters_atomically')
-        result = future.result().result
-        return None if result.successful else (result.reason or 'refused')
-
-    def send_goal(self, positions: Sequence[float]) -> None:
-        """Publish one goal for every joint."""
-        self.goal_pub.publish(self._joint_state(name=list(self.names),
-                                                position=[float(p) for p in positions]))
-
-    def close(self) -> None:
-        """Destroy the node and its executor."""
-        self.executor.shutdown()
-        self.node.destroy_node()
+    for topic, msgtype in RECORDED:
+        qos = PLANNED_TRAJECTORY_QOS if topic.endswith('planned_trajectory') else 2000
+        node.create_subscription(classes[msgtype], topic, writer(topic, msgtype), qos, raw=True)
+    return recorder
 
 
 # ---------------------------------------------------------------------------------------------
-# one profile
+# the tune step
 
 
-def wait_still(demo: Demo, level: float, timeout: float,
-               processes: Sequence[NodeProcess]) -> bool:
-    """Wait until every |deflection| stayed below `level` for QUIET_S / 2 (or `timeout` s)."""
-    window = int(QUIET_S / 2 * _NS)
+def tune_step(demo: Session, processes: Sequence[NodeProcess], output: Path,
+              quick: bool) -> int:
+    """
+    Give the simulator a plant far off the model, tune it (tools/tune.py); return a status.
 
-    def still() -> bool:
-        samples = demo.samples
-        if not samples or samples[-1][0] - samples[0][0] < window:
-            return False
-        newest = samples[-1][0]
-        for stamp, values in reversed(samples):
-            if newest - stamp > window:
-                return True
-            if max(abs(v) for v in values) > level:
-                return False
-        return False
+    Prints the tune's own output, then the identified modes against the true ones and the
+    verification move's settle time against the one planned with the exact plant model (the
+    core's settle_time of the same move, planned with the true modes, on the true plant).
+    """
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
 
-    return demo.spin_until(still, timeout, processes)
+    from ..core.flexible_axis import FlexibleAxis
+    from ..core.limits import Mode
+    from ..core.methods import MotionPlanner
+    from ..core.metrics import settle_time
+    from ..nodes.parameters import joint_parameter
+    from .tune import tune, TuneError, TuneOptions
 
-
-def measure(demo: Demo, run: Run, target: Sequence[float], processes: Sequence[NodeProcess],
-            max_settle_s: float) -> None:
-    """Move to `target` with the current method and fill `run` from what ROS delivers."""
-    plans_before = len(demo.plans)
-    accepted_before = int(demo.diagnostics.get('goals_accepted', '0') or 0)
-    demo.send_goal(target)
-    if not demo.spin_until(lambda: len(demo.plans) > plans_before
-                           and int(demo.diagnostics.get('goals_accepted', '0') or 0)
-                           > accepted_before, 10.0, processes):
-        raise DemoError(f'{run.label}: the goal was not accepted ({demo.diagnostics})')
-    plan = demo.plans[-1]
-    run.goal_ns = plan.header.stamp.sec * _NS + plan.header.stamp.nanosec
-    duration = demo.diagnostics.get('planned_duration_s')
-    if duration:
-        run.duration_s = float(duration)
-    else:  # the last point of the plan: the first sample at or after the end
-        last = plan.points[-1].time_from_start
-        run.duration_s = last.sec + last.nanosec * 1e-9
-    end_ns = run.goal_ns + int(run.duration_s * _NS)
-    first = next((i for i in range(len(demo.samples) - 1, -1, -1)
-                  if demo.samples[i][0] < run.goal_ns - _NS // 10), -1) + 1
-    state = {'last_above': None}
-
-    def settled() -> bool:
-        samples = demo.samples
-        for stamp, values in samples[state.setdefault('scanned', first):]:
-            if max(abs(v) for v in values) > TOLERANCE:
-                state['last_above'] = stamp
-        state['scanned'] = len(samples)
-        if not samples or samples[-1][0] < end_ns:
-            return False
-        since = max(end_ns, state['last_above'] or end_ns)
-        return samples[-1][0] - since >= QUIET_S * _NS
-
-    run.settled = demo.spin_until(settled, run.duration_s + max_settle_s + QUIET_S + 5.0,
-                                  processes)
-    samples = demo.samples[first:]
-    run.times = [(stamp - run.goal_ns) / _NS for stamp, _ in samples]
-    run.deflections = [values for _, values in samples]
-    after = [(values, stamp) for stamp, values in samples if stamp > end_ns]
-    if after:
-        peaks = [max(abs(values[j]) for values, _ in after) for j in range(len(demo.names))]
-        worst = max(range(len(peaks)), key=peaks.__getitem__)
-        run.residual, run.residual_joint = peaks[worst], demo.names[worst]
-    last_above = state['last_above']
-    settle_ns = max(end_ns, last_above if last_above is not None else end_ns)
-    run.settle_s = (settle_ns - run.goal_ns) / _NS if run.settled else \
-        (samples[-1][0] - run.goal_ns) / _NS if samples else math.nan
+    plant = {joint: tuple(Mode(*mode) for mode in modes) for joint, modes in TUNE_PLANT.items()
+             if not quick or joint in QUICK_TUNE_JOINTS}
+    print(f'\ndemo: tune: the simulated plant of {", ".join(plant)} is now far off the '
+          "generator's model: " + '; '.join(
+              f'{joint} ' + ', '.join(f'{m.frequency_hz:g} Hz z {m.damping:g}' for m in modes)
+              for joint, modes in plant.items())
+          + f'; measurement noise {TUNE_NOISE:g} rad', flush=True)
+    refused = demo.set_method(*TUNE_METHOD)
+    if refused:
+        raise DemoError(f'tune: trajectory_generator refused {"+".join(TUNE_METHOD)} ({refused})')
+    wait_still(demo, STILL, 20.0, processes)  # the simulator restarts a changed plant at rest
+    simulator = AsyncParameterClient(demo.node, 'flexible_axis_sim')
+    result = demo.call(simulator.set_parameters_atomically([
+        parameter for joint, modes in plant.items() for parameter in (
+            Parameter(joint_parameter(joint, 'frequencies_hz'),
+                      value=[m.frequency_hz for m in modes]),
+            Parameter(joint_parameter(joint, 'damping_ratios'),
+                      value=[m.damping for m in modes]))]
+        + [Parameter('measurement_noise', value=TUNE_NOISE)]),
+        "the simulator's parameters").result
+    if not result.successful:
+        raise DemoError(f'tune: flexible_axis_sim refused the plant ({result.reason})')
+    options = TuneOptions(joints=tuple(plant))
+    if quick:
+        options = TuneOptions(joints=tuple(plant), band=(3.0, 50.0), window_s=1.0,
+                              excitations=2)
+    command = f'vibration-shaping tune --joints {",".join(plant)}' + (
+        ' --band 3:50 --window 1 --excitations 2' if quick else '')
+    print(f'demo: tune: $ {command}', flush=True)
+    try:
+        tuned = tune(options, sys.stdout, context=demo.context)
+    except TuneError as error:
+        print(f'demo: tune: {error}', file=sys.stderr)
+        return 1
+    print(f'{"joint":<16}{"true f (Hz)":>12}{"z":>8}{"identified f":>14}{"z":>9}'
+          f'{"error f":>10}{"error z":>10}')
+    for joint, modes in plant.items():
+        for true, found in zip(modes, tuned.identified[joint].modes):
+            print(f'{joint:<16}{true.frequency_hz:>12.4f}{true.damping:>8.4f}'
+                  f'{found.frequency_hz:>14.4f}{found.damping:>9.4f}'
+                  f'{100 * (found.frequency_hz / true.frequency_hz - 1):>+8.3f} %'
+                  f'{100 * (found.damping / true.damping - 1):>+8.2f} %')
+    for joint, modes in plant.items():
+        planner = MotionPlanner(TUNE_METHOD[0], tuned.config.joint(joint).limits, modes,
+                                TUNE_METHOD[1])
+        exact = settle_time(FlexibleAxis.from_modes(modes),
+                            planner.plan(*tuned.moves['after'][joint]), TOLERANCE)
+        measured = tuned.after.settles[joint]
+        print(f'demo: tune: {joint}: settle {tuned.before.settles[joint]:.3f} s before, '
+              f'{measured:.3f} s after; planned with the exact plant model {exact:.3f} s '
+              f'({100 * (measured / exact - 1):+.1f} %)')
+    png = output / 'tune.png'
+    plot([tuned.before, tuned.after], demo.names, png)
+    print(f'demo: tune: plot written to {png}')
+    return 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -344,7 +308,8 @@ def parse_args(argv: Optional[Sequence[str]]) -> argparse.Namespace:
     parser.add_argument('--quick', action='store_true',
                         help='two profiles and short waits (a smoke test)')
     parser.add_argument('--output-dir', default='demo_output', type=Path,
-                        help='where deflection.png and the node logs go (default demo_output)')
+                        help='where deflection.png, demo.mcap and the node logs go (default '
+                             'demo_output)')
     parser.add_argument('--params-file', default=None,
                         help='parameter file of both nodes (default: the installed '
                              'config/small_arm.yaml)')
@@ -380,6 +345,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     runs: List[Run] = []
     status = 0
     demo = None
+    recorder = None
     context = None
     try:
         params = args.params_file or default_params_file()
@@ -399,7 +365,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain,
                    signal_handler_options=SignalHandlerOptions.NO)
-        demo = Demo(context)
+        demo = Session(context)
+        recorder = record(demo.node, output / 'demo.mcap')
         ready = demo.spin_until(
             lambda: (len(demo.samples) > 200 and demo.goal_pub.get_subscription_count() > 0
                      and demo.parameters.services_are_ready() and demo.diagnostics),
@@ -442,7 +409,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         png = output / 'deflection.png'
         plot(runs, names, png)
         print(f'demo: plot written to {png}')
-    except DemoError as error:
+        status = tune_step(demo, processes, output, args.quick) or status
+    except (DemoError, NodeError) as error:
         print(f'demo: {error}', file=sys.stderr)
         status = 1
     except KeyboardInterrupt:
@@ -451,6 +419,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     finally:
         if demo is not None:
             demo.close()
+        if recorder is not None:
+            recorder.close()
+            counts = recorder.counts
+            print(f'demo: recorded {sum(counts.values())} messages to {recorder.path}: '
+                  + ', '.join(f'{topic} {counts.get(topic, 0)}' for topic, _ in RECORDED))
         if context is not None:
             rclpy.try_shutdown(context=context)
         for process in reversed(processes):
