@@ -76,8 +76,10 @@ def check_recording(path, text):
     for item in line.split(': ', 2)[2].split(', '):
         topic, count = item.rsplit(' ', 1)
         received[topic] = int(count)
-    assert len(received) == 6 and all(count > 0 for count in received.values()), line
-    assert received['/trajectory_generator/goal'] == 2  # one goal per profile
+    assert len(received) == 7 and all(count > 0 for count in received.values()), line
+    # one goal per profile, and the tune step's move before and after; its two excitations
+    assert received['/trajectory_generator/goal'] == 2 + 2
+    assert received['/trajectory_generator/excitation_goal'] == 2
     assert received['/flexible_axis_sim/deflection'] > 1000  # 1 kHz for several seconds
     decoded = {}
     with open(path, 'rb') as stream:

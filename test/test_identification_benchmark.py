@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from vibration_shaping_ros import cli
 from vibration_shaping_ros.core.flexible_axis import FlexibleAxis
 from vibration_shaping_ros.core.limits import Mode
 from vibration_shaping_ros.tools import identification_benchmark as bench
@@ -75,7 +76,7 @@ def untimed(report):
     return out
 
 
-def test_a_small_run_reports_every_section(monkeypatch):
+def test_a_small_run_reports_every_section(monkeypatch, capsys):
     monkeypatch.setattr(bench, 'CASES', (bench.Case('10 Hz', (Mode(10.0, 0.02),), (1.0,)),
                                          bench.CASES[-1]))
     monkeypatch.setattr(bench, 'EFFICIENCY_MODES', (Mode(10.0, 0.02),))
@@ -94,3 +95,6 @@ def test_a_small_run_reports_every_section(monkeypatch):
                  'met in 2 of 2 cases.', 'Efficiency target'):
         assert line in text
     json.dumps(bench._json_ready(report), allow_nan=False)
+    # the command line runs the same report
+    assert cli.main(['identification-benchmark', '--quick', '--json', '--seed', '1']) == 0
+    assert untimed(json.loads(capsys.readouterr().out)) == untimed(bench._json_ready(report))

@@ -278,8 +278,8 @@ def test_bad_command_lines_are_refused(capsys):
     for argv, message in (
             (['tune'], '--joints'),
             (['tune', '--joints', 'elbow', '--window', '1.0'], 'shorter than 2 periods'),
-            (['tune', '--joints', 'elbow', '--band', '5'], 'LOW:HIGH'),
-            (['tune', '--joints', 'elbow', '--band', '50:5'], 'LOW:HIGH'),
+            (['tune', '--joints', 'elbow', '--band', '5'], 'FMIN'),
+            (['tune', '--joints', 'elbow', '--band', '50:5'], 'FMIN'),
             (['tune', '--joints', 'elbow,elbow'], 'twice'),
             (['tune', '--joints', 'elbow', '--excitations', '0'], '--excitations'),
             (['tune', '--joints', 'elbow', '--amplitude', '-1'], '--amplitude')):

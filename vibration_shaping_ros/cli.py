@@ -23,8 +23,9 @@ COMMANDS = {
     'figures': "draw the paper's figures as PNG files",
     'identify': 'modes of each joint from a recording of its free vibration',
     'tune': 'identify the modes of a running system and apply them',
+    'identification-benchmark': 'accuracy of identify on synthetic free decays',
 }
-"""Subcommand -> one-line help; the module of the same name in tools/ implements it."""
+"""Subcommand -> one-line help; the module of that name in tools/ ('-' read '_') implements it."""
 
 
 def build_parser(command: Optional[str] = None) -> argparse.ArgumentParser:
@@ -34,7 +35,7 @@ def build_parser(command: Optional[str] = None) -> argparse.ArgumentParser:
     for name, text in COMMANDS.items():
         subparser = commands.add_parser(name, help=text, description=text)
         if name == command:
-            tool = import_module(f'{__package__}.tools.{name}')
+            tool = import_module(f'{__package__}.tools.{name.replace("-", "_")}')
             tool.add_arguments(subparser)
             subparser.set_defaults(run=tool.run_command)
     return parser

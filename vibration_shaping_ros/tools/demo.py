@@ -67,6 +67,7 @@ QUICK_TUNE_JOINTS = ('elbow',)  # its vibration dies out within a second
 TUNE_NOISE = 1e-6  # rad: the deflection's measurement noise in the tune step (an encoder's)
 TUNE_METHOD = ('damped_jerk', 'zv')  # config/small_arm.yaml's
 RECORDED = (('/trajectory_generator/goal', 'sensor_msgs/msg/JointState'),
+            ('/trajectory_generator/excitation_goal', 'sensor_msgs/msg/JointState'),
             ('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
             ('/trajectory_generator/planned_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
             ('/flexible_axis_sim/deflection', 'sensor_msgs/msg/JointState'),

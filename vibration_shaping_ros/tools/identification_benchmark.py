@@ -24,7 +24,7 @@ noise. Seeded: one seed gives one report.
    nominal sample rate, the raw values): their bias (mean error) and RMS error; the estimator's
    bias alongside.
 
-Run: python -m vibration_shaping_ros.tools.identification_benchmark [--quick] [--json]
+Run: vibration-shaping identification-benchmark [--quick] [--json] [--seed N]
 (OPENBLAS_NUM_THREADS=1 recommended: BLAS threads slow small products on a few cores).
 """
 from __future__ import annotations
@@ -35,7 +35,7 @@ import json
 import math
 import sys
 import time
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, TextIO, Tuple
 
 import numpy as np
 from scipy.signal import find_peaks
@@ -616,23 +616,19 @@ def _json_ready(value: object) -> object:
     return value
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Command line: print the report (or its JSON); exit 0."""
-    parser = argparse.ArgumentParser(prog='identification_benchmark',
-                                     description=__doc__.split('\n\n')[0].strip())
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of `vibration-shaping identification-benchmark`."""
     parser.add_argument('--quick', action='store_true', help='few trials (seconds)')
     parser.add_argument('--json', action='store_true', help='print the report as JSON')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
-    args = parser.parse_args(argv)
+
+
+def run_command(args: argparse.Namespace, out: TextIO) -> None:
+    """`identification-benchmark`: print the report (or its JSON); progress on stderr."""
     report = run(quick=args.quick, seed=args.seed,
-                 log=lambda text: sys.stderr.write(f'identification_benchmark: {text}\n'))
+                 log=lambda text: sys.stderr.write(f'identification-benchmark: {text}\n'))
     if args.json:
-        json.dump(_json_ready(report), sys.stdout, indent=1)
-        sys.stdout.write('\n')
+        json.dump(_json_ready(report), out, indent=1)
+        out.write('\n')
     else:
-        sys.stdout.write(format_report(report))
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+        out.write(format_report(report))

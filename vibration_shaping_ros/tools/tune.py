@@ -141,7 +141,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f'longest free decay recorded after each excitation, s (default '
                              f'{WINDOW_S:g})')
     parser.add_argument('--band', type=band, default=None,
-                        help=f'LOW:HIGH, the natural frequencies looked for, Hz (default '
+                        help=f'FMIN:FMAX, the natural frequencies looked for, Hz (default '
                              f'{DEFAULT_BAND[0]:g}:{DEFAULT_BAND[1]:g})')
     parser.add_argument('--max-modes', type=int, default=None,
                         help="most modes per joint (default: as many as the generator's "
