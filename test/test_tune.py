@@ -285,3 +285,16 @@ def test_bad_command_lines_are_refused(capsys):
             (['tune', '--joints', 'elbow', '--amplitude', '-1'], '--amplitude')):
         assert cli_main(argv) == 2, argv
         assert message in capsys.readouterr().err, argv
+
+
+def test_a_session_of_the_caller_must_match_the_options():
+    class Other:  # a Session of another generator, without the setpoint stream
+        generator, response, streams_setpoints = '/other', '/flexible_axis_sim/deflection', True
+
+    class Blind:
+        generator, response, streams_setpoints = '/trajectory_generator', \
+            '/flexible_axis_sim/deflection', False
+
+    for session in (Other(), Blind()):
+        with pytest.raises(ValueError, match='setpoints of options.generator'):
+            tune(TuneOptions(joints=('elbow',)), None, session=session)

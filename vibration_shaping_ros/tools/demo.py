@@ -220,7 +220,7 @@ def tune_step(demo: Session, processes: Sequence[NodeProcess], output: Path,
         ' --band 3:50 --window 1 --excitations 2' if quick else '')
     print(f'demo: tune: $ {command}', flush=True)
     try:
-        tuned = tune(options, sys.stdout, context=demo.context)
+        tuned = tune(options, sys.stdout, session=demo)
     except TuneError as error:
         print(f'demo: tune: {error}', file=sys.stderr)
         return 1
@@ -366,7 +366,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain,
                    signal_handler_options=SignalHandlerOptions.NO)
-        demo = Session(context)
+        demo = Session(context, setpoints=True)  # the tune step runs on it
         recorder = record(demo.node, output / 'demo.mcap')
         ready = demo.spin_until(
             lambda: (len(demo.samples) > 200 and demo.goal_pub.get_subscription_count() > 0

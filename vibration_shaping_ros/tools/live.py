@@ -150,6 +150,7 @@ class Session:
         self.node.create_subscription(JointTrajectory, f'{generator}/planned_trajectory',
                                       self.plans.append, PLANNED_TRAJECTORY_QOS)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
+        self.streams_setpoints = setpoints
         if setpoints:
             stream = f'{namespace_of(generator).rstrip("/")}/joint_trajectory'
             self.node.create_subscription(JointTrajectory, stream, self._on_setpoint, 1000)

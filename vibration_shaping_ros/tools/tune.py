@@ -192,17 +192,26 @@ def run_command(args: argparse.Namespace, out: TextIO) -> None:
 # the cycle
 
 
-def tune(options: TuneOptions, out: TextIO, context=None) -> TuneResult:
+def tune(options: TuneOptions, out: TextIO, context=None,
+         session: Optional[Session] = None) -> TuneResult:
     """
     Run one tune cycle (module docstring) on ROS; return what it found and did.
 
     `context`: an initialised rclpy Context, or None for one of its own (on ROS_DOMAIN_ID).
-    Raises TuneError with the reason when the cycle cannot finish (the generator is then left
-    with its old parameters).
+    `session`: a running Session of the caller's to run on instead (made with setpoints=True,
+    for options.generator and options.response): one process then spins one node, not two
+    competing for the interpreter. Raises TuneError with the reason when the cycle cannot
+    finish (the generator is then left with its old parameters).
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    if session is not None:
+        if (session.generator, session.response) != (options.generator, options.response) \
+                or not session.streams_setpoints:
+            raise ValueError('the session must stream the setpoints of options.generator and '
+                             'subscribe options.response')
+        return _Cycle(options, session, out).run()
     own = context is None
     if own:
         context = rclpy.Context()
@@ -263,6 +272,7 @@ class _Cycle:
 
     def run(self) -> TuneResult:
         session = self.session
+        previous = session.stop_requested  # the caller's, when the session is the caller's
         with _Interrupts() as interrupts:
             # Ctrl-C once: stop when no motion of ours is in flight; twice: stop now.
             session.stop_requested = lambda: interrupts.count > 1 or (
@@ -278,6 +288,8 @@ class _Cycle:
                 if self.result.applied and not self.result.verified:
                     self._restore('the cycle failed')
                 raise
+            finally:
+                session.stop_requested = previous
         return self.result
 
     def _connect(self) -> None:
