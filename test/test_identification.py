@@ -235,7 +235,11 @@ def test_refusals_say_why():
         ([(t, np.where(t > 1.0, np.inf, good))], 'non-finite'),
         ([(np.where(t > 1.0, 0.5, t), good)], 'not strictly increasing'),
         ([(t[:1500], good[:1500])], 'shorter than 2 periods'),
-        ([(t[::5], good[::5])], 'sampling rate 200 Hz is below 2.5 x'),
+        ([(t[::5], good[::5])], r"sampling rate 200 Hz is below 2.5 x the band's upper edge "
+                                r'100 Hz: lower'),
+        # 1 kHz, but 2.4 s of it lost: the reason names the gap
+        ([(np.r_[t[:300], t[2700:]], np.r_[good[:300], good[2700:]])],
+         r'samples lost: its median step is 1 ms, but 2.4 s pass without one from 0.299 s\)'),
         ([(t, np.full(len(t), 0.3))], 'no decaying mode'),
         ([(t, closed_form(t, [(10.0, -0.01, 1.0, 0.0)]))], 'no decaying mode'),
         ([(t, good), (t[:10], good[:10])], 'window 1: 10 samples'),

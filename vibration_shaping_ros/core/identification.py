@@ -655,9 +655,14 @@ def _prepare(windows: Sequence[Tuple[ArrayLike, ArrayLike]], band: Tuple[float, 
                 'record longer or raise band[0]')
         rate = (len(t) - 1) / duration
         if rate < RATE_FACTOR * band[1]:
+            steps = np.diff(t)
+            gap = int(np.argmax(steps))
+            lost = (f' (samples lost: its median step is {1e3 * np.median(steps):.3g} ms, but '
+                    f'{steps[gap]:.3g} s pass without one from {t[gap]:.6g} s)'
+                    if steps[gap] > 10.0 * np.median(steps) else '')
             raise IdentificationError(
                 f'window {index}: sampling rate {rate:.5g} Hz is below {RATE_FACTOR:g} x the '
-                f"band's upper edge {band[1]:g} Hz: lower band[1] to at most "
+                f"band's upper edge {band[1]:g} Hz{lost}: lower band[1] to at most "
                 f'{math.floor(100.0 * rate / RATE_FACTOR) / 100.0:g} Hz')
         data.taus.append(t - t[0])
         data.values.append(y)

@@ -140,7 +140,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--window', type=float, default=WINDOW_S,
                         help=f'longest free decay recorded after each excitation, s (default '
                              f'{WINDOW_S:g})')
-    parser.add_argument('--band', type=band, default=None,
+    parser.add_argument('--band', type=band, default=None, metavar='FMIN:FMAX',
                         help=f'FMIN:FMAX, the natural frequencies looked for, Hz (default '
                              f'{DEFAULT_BAND[0]:g}:{DEFAULT_BAND[1]:g})')
     parser.add_argument('--max-modes', type=int, default=None,
