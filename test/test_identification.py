@@ -190,7 +190,11 @@ def test_a_mode_missing_from_a_window_is_spread_over_the_windows_holding_it():
 
 
 def test_bootstrap_spread_matches_the_observed_spread():
-    """One window: the residual bootstrap std within a factor 2 of the std over 30 trials."""
+    """
+    One window: the residual bootstrap std within a factor 4/3 of the std over 30 trials.
+
+    (The std of a std over 30 trials is ~13 %: 4/3 is a 2.5-sigma band; 1.06 and 1.09 here.)
+    """
     mode = Mode(10.0, 0.03)
     rng = np.random.default_rng(31)
     estimates, spreads = [], []
@@ -201,7 +205,7 @@ def test_bootstrap_spread_matches_the_observed_spread():
         spreads.append((got.frequency_std_hz, got.damping_std))
     observed = np.std(estimates, axis=0, ddof=1)
     ratio = np.mean(spreads, axis=0) / observed
-    assert np.all((0.5 < ratio) & (ratio < 2.0)), ratio
+    assert np.all((0.75 < ratio) & (ratio < 4.0 / 3.0)), ratio
 
 
 @pytest.mark.parametrize('decay_test', [True, False])
