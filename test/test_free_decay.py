@@ -71,6 +71,10 @@ def test_windows_are_cut_from_the_signal_and_short_ones_skipped():
         assert (start, end) == (times[0], times[-1])
         np.testing.assert_array_equal(values, np.cos(times))
     assert decay.windows[1][0][-1] == signal_t[-1]  # the last rest lasts to the signal's end
+    # a signal sampled at the setpoints' instants: a window holds the rest's first and last
+    decay = free_decay_windows(t, np.cos(t), rests, min_duration=2.0, min_samples=64)
+    assert decay.windows[0][0][0] == rests[0][0] and decay.windows[0][0][-1] == rests[0][1]
+    assert decay.windows[1][0][0] == rests[1][0] and decay.windows[1][0][-1] == t[-1]
     # a longer minimum skips the first rest (about 2.4 s) with a reason naming it
     decay = free_decay_windows(signal_t, signal, rests, min_duration=3.0, min_samples=64)
     assert len(decay.windows) == 1 and len(decay.skipped) == 1
