@@ -222,6 +222,24 @@ def test_noise_alone_is_refused_and_one_noisy_mode_gains_no_extra_mode(decay_tes
         assert len(identify([(tau, values)], **options).modes) == 1
 
 
+def test_a_weak_window_is_left_out_with_its_reason():
+    """A window with little vibration (after a well-shaped move) does not refuse the others."""
+    mode = Mode(10.0, 0.02)
+    rng = np.random.default_rng(71)
+    strong = [noisy((mode,), (1.0,), rng) for _ in range(2)]
+    strong[1] = (strong[1][0] + 20.0, strong[1][1])
+    tau, values = noisy((mode,), (0.02,), rng, noise=0.5)  # the same noise, 2 % of the decay
+    alone = identify(strong)
+    result = identify([strong[0], (tau + 10.0, values), strong[1]])
+    assert result.windows == 2 and len(result.skipped) == 1
+    assert result.skipped[0].startswith('window 1: peak SNR') and 'below min_snr_db' in (
+        result.skipped[0])
+    assert [(fit.start, fit.end) for fit in result.fits] == [
+        (w[0][0], w[0][-1]) for w in strong]
+    assert result.modes == alone.modes  # exactly what the strong windows give on their own
+    assert alone.skipped == ()
+
+
 def test_two_modes_20_percent_apart_are_resolved_in_10_periods():
     modes = (Mode(10.0 / 3.0, 0.02), Mode(4.0, 0.03))
     tau, values = noisy(modes, (0.5, 0.5), np.random.default_rng(51))
@@ -261,6 +279,10 @@ def test_refusals_say_why():
     noisy_t, noisy_y = noisy((Mode(10.0, 0.02),), (1.0,), np.random.default_rng(61))
     with pytest.raises(IdentificationError, match='peak SNR 4.* below min_snr_db = 60'):
         identify([(noisy_t, noisy_y)], min_snr_db=60.0)
+    with pytest.raises(IdentificationError,
+                       match=r'window 1: peak SNR 4.* dB \(and every other window\)'):
+        identify([(noisy_t, noisy_y + 0.05 * np.random.default_rng(63).standard_normal(
+            len(noisy_t))), (noisy_t + 10.0, noisy_y)], min_snr_db=60.0)  # the best one named
     for options, reason in [({'signal': 'velocity'}, 'signal must be'),
                             ({'band': (5.0, 2.0)}, 'band must satisfy'),
                             ({'max_modes': 0}, 'max_modes'),

@@ -75,8 +75,11 @@ Refusals (IdentificationError, the reason in one line; never a silent guess): no
 window with fewer than MIN_SAMPLES samples (or fewer than 8 per fitted parameter), non-finite
 samples, times not strictly increasing, a window shorter than MIN_PERIODS periods of the band's
 lower edge, a sampling rate below RATE_FACTOR times the band's upper edge, no decaying mode in
-the band (noise, a constant, or only sustained oscillations), a window's SNR below
-`min_snr_db`.
+the band (noise, a constant, or only sustained oscillations), every window's SNR below
+`min_snr_db`. A window whose SNR is below it while others are not is left out, and the
+modes are identified again from the others (`Identification.skipped` says which and why):
+after a well-shaped move there is little vibration to measure, and that is no reason to refuse
+what the other windows show.
 
 Units: time in s, frequencies in Hz, angles in rad, amplitudes in the signal's unit.
 """
@@ -215,12 +218,17 @@ class WindowFit:
 
 @dataclass(frozen=True)
 class Identification:
-    """Modes sorted by frequency, windows used, median peak SNR (dB), one fit per window."""
+    """
+    Modes sorted by frequency, windows used, their median peak SNR (dB), one fit per window used.
+
+    `skipped`: one reason per window left out for its SNR (indices into the windows given).
+    """
 
     modes: Tuple[IdentifiedMode, ...]
     windows: int
     snr_db: float
     fits: Tuple[WindowFit, ...]
+    skipped: Tuple[str, ...] = ()
 
 
 # --------------------------------------------------------------------------- the model
@@ -234,8 +242,11 @@ class _Data:
     ends: List[float]
 
     def subset(self, index: int) -> '_Data':
-        return _Data([self.taus[index]], [self.values[index]], [self.starts[index]],
-                     [self.ends[index]])
+        return self.subsets([index])
+
+    def subsets(self, indices: Sequence[int]) -> '_Data':
+        return _Data([self.taus[i] for i in indices], [self.values[i] for i in indices],
+                     [self.starts[i] for i in indices], [self.ends[i] for i in indices])
 
 
 @dataclass
@@ -710,13 +721,41 @@ def identify(windows: Sequence[Tuple[ArrayLike, ArrayLike]], *, signal: str = 'p
     window starting once the actuator is at rest. `signal`: 'position' (deflection) or
     'acceleration'. `band` (Hz): natural frequencies looked for. `max_modes`: most modes.
     `min_share`: smallest share of the signal's amplitude a mode may hold. `min_snr_db`:
-    lowest peak SNR accepted in any window. `bootstrap`: replicates of the one-window spread
-    (0: no spread, std = nan), seeded by `seed` (results are deterministic).
+    lowest peak SNR of a window used (weaker ones are left out; all weak: refused).
+    `bootstrap`: replicates of the one-window spread (0: no spread, std = nan), seeded by
+    `seed` (results are deterministic).
     Raises IdentificationError (a ValueError) with the reason when it cannot answer.
     """
     band = _check_options(signal, band, max_modes, min_share, min_snr_db, bootstrap)
     data = _prepare(windows, band, int(max_modes))
-    singles = [_select(data.subset(w), band, int(max_modes), min_share)
+    kept = list(range(len(data.taus)))
+    skipped: List[str] = []
+    while True:
+        used = data.subsets(kept)
+        fit = _combined_fit(used, band, int(max_modes), min_share)
+        snrs, noises = _peak_snr(used, fit)
+        weak = np.flatnonzero(snrs < min_snr_db)
+        reasons = [f'window {kept[w]}: peak SNR {snrs[w]:.1f} dB is below min_snr_db = '
+                   f'{min_snr_db:g} dB' for w in weak]
+        if len(weak) == len(kept):
+            worst = int(np.argmax(snrs))  # the best window's reason: none is better
+            raise IdentificationError(reasons[worst] + (
+                ' (and every other window)' if len(kept) > 1 else '')
+                + ': the decay is too weak against the noise')
+        if not len(weak):
+            break
+        skipped += reasons  # weak windows (a well-shaped move leaves little to measure)
+        weak_set = set(weak.tolist())
+        kept = [w for i, w in enumerate(kept) if i not in weak_set]
+    freq_std, damping_std = _spread(used, fit, int(bootstrap), min_share,
+                                    np.random.default_rng(seed))
+    return _result(used, fit, signal, snrs, noises, freq_std, damping_std, tuple(skipped))
+
+
+def _combined_fit(data: _Data, band: Tuple[float, float], max_modes: int,
+                  min_share: float) -> _Fit:
+    """Fit the modes of every window together (module docstring, steps 1 to 4), by frequency."""
+    singles = [_select(data.subset(w), band, max_modes, min_share)
                for w in range(len(data.taus))]
     if all(fit.count == 0 for fit in singles):
         raise IdentificationError(_no_mode(band))
@@ -729,18 +768,9 @@ def identify(windows: Sequence[Tuple[ArrayLike, ArrayLike]], *, signal: str = 'p
             raise IdentificationError(_no_mode(band))
     order = np.argsort(np.hypot(fit.decay, fit.damped), kind='stable')
     k = fit.count
-    fit = _Fit(fit.decay[order], fit.damped[order],
-               fit.linear[:, np.concatenate([[0], 1 + order, 1 + k + order])], fit.rss,
-               fit.decay_std[order])
-    snrs, noises = _peak_snr(data, fit)
-    worst = int(np.argmin(snrs))
-    if snrs[worst] < min_snr_db:
-        raise IdentificationError(
-            f'window {worst}: peak SNR {snrs[worst]:.1f} dB is below min_snr_db = '
-            f'{min_snr_db:g} dB: the decay is too weak against the noise')
-    freq_std, damping_std = _spread(data, fit, int(bootstrap), min_share,
-                                    np.random.default_rng(seed))
-    return _result(data, fit, signal, snrs, noises, freq_std, damping_std)
+    return _Fit(fit.decay[order], fit.damped[order],
+                fit.linear[:, np.concatenate([[0], 1 + order, 1 + k + order])], fit.rss,
+                fit.decay_std[order])
 
 
 def _peak_snr(data: _Data, fit: _Fit) -> Tuple[np.ndarray, np.ndarray]:
@@ -758,7 +788,8 @@ def _peak_snr(data: _Data, fit: _Fit) -> Tuple[np.ndarray, np.ndarray]:
 
 
 def _result(data: _Data, fit: _Fit, signal: str, snrs: np.ndarray, noises: np.ndarray,
-            freq_std: np.ndarray, damping_std: np.ndarray) -> Identification:
+            freq_std: np.ndarray, damping_std: np.ndarray,
+            skipped: Tuple[str, ...]) -> Identification:
     k = fit.count
     freq, damping = _frequency(fit.decay, fit.damped)
     amplitudes = fit.amplitudes()
@@ -779,4 +810,4 @@ def _result(data: _Data, fit: _Fit, signal: str, snrs: np.ndarray, noises: np.nd
                            tuple(map(float, fit.decay)), tuple(map(float, fit.damped)),
                            float(noises[w]), float(snrs[w]))
                  for w in range(len(data.taus)))
-    return Identification(modes, len(data.taus), float(np.median(snrs)), fits)
+    return Identification(modes, len(data.taus), float(np.median(snrs)), fits, skipped)

@@ -42,6 +42,7 @@ tune of the elbow alone (a smoke test). Exit status: 0 when everything ran, 1 ot
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 import signal
@@ -212,6 +213,10 @@ def tune_step(demo: Session, processes: Sequence[NodeProcess], output: Path,
         "the simulator's parameters").result
     if not result.successful:
         raise DemoError(f'tune: flexible_axis_sim refused the plant ({result.reason})')
+    began = (demo.samples[-1][0] - demo.samples[0][0]) / 1e9
+    print(f'demo: tune: the new plant is simulated from {math.floor(10.0 * began) / 10.0:.1f} s '
+          "after the recording's first deflection sample on (what `vibration-shaping identify"
+          ' --from` counts from)', flush=True)
     options = TuneOptions(joints=tuple(plant))
     if quick:
         options = TuneOptions(joints=tuple(plant), band=(3.0, 50.0), window_s=1.0,

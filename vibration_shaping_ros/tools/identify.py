@@ -125,10 +125,13 @@ def identify_joints(recording: Recording, joints: Sequence[str], signal: str,
         for reason in skipped:
             notes.write(f'vibration-shaping identify: joint {joint}: skipped {reason}\n')
         try:
-            results[joint] = (identify(windows, signal=signal, band=band_hz,
-                                       max_modes=max_modes), windows)
+            found = identify(windows, signal=signal, band=band_hz, max_modes=max_modes)
         except IdentificationError as error:
             raise RuntimeError(f'joint {joint}: {error}') from None
+        for reason in found.skipped:
+            notes.write(f'vibration-shaping identify: joint {joint}: left out {reason}\n')
+        used = {(fit.start, fit.end) for fit in found.fits}
+        results[joint] = (found, [w for w in windows if (w[0][0], w[0][-1]) in used])
     return results
 
 

@@ -499,6 +499,8 @@ class _Cycle:
                 refusals.append(f'{joint}: {error}')
                 continue
             found = identified[joint]
+            for reason in found.skipped:
+                self.say(f'{joint}: left out {reason}')
             self.say(f'{joint}: identified {len(found.modes)} mode(s) from {found.windows} '
                      f'window(s), SNR {found.snr_db:.0f} dB: ' + describe_modes(found.modes))
         self.result.identified = identified
