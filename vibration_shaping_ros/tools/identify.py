@@ -162,8 +162,8 @@ def format_table(results: Dict[str, Tuple[Identification, List[Window]]]) -> str
     for joint, (identification, _) in results.items():
         for k, mode in enumerate(identification.modes, start=1):
             lines.append(f'{joint:<16}{k:>5}{mode.frequency_hz:>14.4f}'
-                         f'{mode.frequency_std_hz:>9.4f}{mode.damping:>10.4f}'
-                         f'{mode.damping_std:>9.4f}{mode.share:>7.3f}'
+                         f'{mode.frequency_std_hz:>9.2g}{mode.damping:>10.4f}'
+                         f'{mode.damping_std:>9.2g}{mode.share:>7.3f}'
                          f'{identification.windows:>9}{identification.snr_db:>8.1f}')
     return '\n'.join(lines)
 
