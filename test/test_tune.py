@@ -237,6 +237,16 @@ FAST = ('--joints', 'elbow', '--band', '3:50', '--window', '1.0', '--excitations
 """A short cycle on the elbow (7.6 Hz, z 0.06: its free decay dies out within a second)."""
 
 
+def interrupt_while_moving(cli, nodes, text, wait_s, move_s):
+    """Once `cli` printed `text`, send SIGINT while the elbow moves; return cli.finish()."""
+    cli.wait_for_output(text, wait_s)
+    moving = len(nodes.setpoints)
+    assert nodes.spin_until(lambda: any(m.points[0].velocities[2] != 0.0
+                                        for m in nodes.setpoints[moving:]), move_s)
+    cli.process.send_signal(signal.SIGINT)
+    return cli.finish()
+
+
 def test_refusals_and_ctrl_c_leave_the_generator_as_it_was(
         nodes, rclpy_context, monkeypatch, tmp_path):
     original = nodes.modes('elbow')
@@ -250,24 +260,14 @@ def test_refusals_and_ctrl_c_leave_the_generator_as_it_was(
                  context=rclpy_context)
     assert nodes.modes('elbow') == original and not nodes.events
     # Ctrl-C during the excitation: nothing was changed, nothing is
-    cli = Cli(monkeypatch, tmp_path, nodes, *FAST)
-    cli.wait_for_output('before:', 30.0)
-    moving = len(nodes.setpoints)
-    assert nodes.spin_until(lambda: any(m.points[0].velocities[2] != 0.0
-                                        for m in nodes.setpoints[moving:]), 10.0)
-    cli.process.send_signal(signal.SIGINT)
-    status, text = cli.finish()
+    status, text = interrupt_while_moving(Cli(monkeypatch, tmp_path, nodes, *FAST), nodes,
+                                          'before:', 30.0, 10.0)
     assert status == 1 and 'interrupted (Ctrl-C): the parameters are unchanged' in text, text
     assert 'excitation 1/1' not in text, text  # it was stopped during the excitation
     assert nodes.modes('elbow') == original and not nodes.events
     # Ctrl-C during the verification move: the old modes come back once the joint rests
-    cli = Cli(monkeypatch, tmp_path, nodes, *FAST)
-    cli.wait_for_output('applied with set_parameters_atomically', 60.0)
-    moving = len(nodes.setpoints)
-    assert nodes.spin_until(lambda: any(m.points[0].velocities[2] != 0.0
-                                        for m in nodes.setpoints[moving:]), 20.0)
-    cli.process.send_signal(signal.SIGINT)
-    status, text = cli.finish()
+    status, text = interrupt_while_moving(Cli(monkeypatch, tmp_path, nodes, *FAST), nodes,
+                                          'applied with set_parameters_atomically', 60.0, 20.0)
     assert status == 1 and 'interrupted (Ctrl-C): the old parameters are back' in text, text
     assert nodes.spin_until(lambda: len(nodes.events) == 2, 5.0), nodes.events
     assert nodes.modes('elbow') == original

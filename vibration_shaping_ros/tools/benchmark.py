@@ -23,12 +23,13 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Callable, Dict, List, Optional, Sequence, TextIO, Tuple
+from typing import Callable, Dict, Optional, Sequence, TextIO, Tuple
 
 import numpy as np
 
 from .arguments import names, UsageError
 from .executables import config_path
+from .tables import text_table
 from ..core.auto import AutoPlanner
 from ..core.flexible_axis import FlexibleAxis
 from ..core.limits import JointLimits, Mode
@@ -231,13 +232,6 @@ def run(case_list: CaseList, methods: Sequence[str] = DEFAULT_METHODS,
             'elapsed_s': time.perf_counter() - began}
 
 
-def _table(header: Sequence[str], lines: Sequence[Sequence[str]]) -> List[str]:
-    cells = [list(header)] + [list(line) for line in lines]
-    widths = [max(len(row[i]) for row in cells) for i in range(len(header))]
-    return ['  '.join(cell.ljust(width) if i == 0 else cell.rjust(width)
-                      for i, (cell, width) in enumerate(zip(row, widths))) for row in cells]
-
-
 def _choice(description: str) -> str:
     """Return the winner's name in an auto description ('auto: NAME (worst settle ...')."""
     return description.split(': ', 1)[-1].split(' (worst settle')[0]
@@ -255,7 +249,7 @@ def format_report(report: Dict[str, object]) -> str:
     lines = [[c['name'], f'{c["frequency_hz"]:g}', f'{c["damping"]:g}', f'{c["distance"]:g}',
               f'{c["ruckig_duration_s"]:.3f}', f'{c["ruckig_residual_tolerances"]:.0f}',
               f'{c["ruckig_sinc_ratio"]:.2f}'] for c in report['cases']]
-    out += _table(header, lines) + ['']
+    out += text_table(header, lines) + ['']
     for key, title in (('ratio', 'exact model'), ('robust_ratio', f'+-{pct:g} % frequency')):
         out.append(f'Settle ratio, {title}:')
         lines = []
@@ -265,20 +259,20 @@ def format_report(report: Dict[str, object]) -> str:
                 row = c['methods'][method]
                 line.append(f'{row[key]:.2f}' + ('' if row['limits_ok'] else '!'))
             lines.append(line)
-        out += _table(['case'] + methods, lines) + ['']
+        out += text_table(['case'] + methods, lines) + ['']
     for method in (m for m in methods if m.startswith('auto')):
         out.append(f'Choices of {method} (exact model | +-{pct:g} %):')
         lines = [[c['name'], _choice(c['methods'][method]['description']),
                   _choice(c['methods'][method]['robust_description'])] for c in report['cases']]
-        out += _table(['case', 'exact model', f'+-{pct:g} %'], lines) + ['']
+        out += text_table(['case', 'exact model', f'+-{pct:g} %'], lines) + ['']
     out.append(f'Geometric means over {len(report["cases"])} cases:')
     lines = [[method, f'{s["ratio"]:.3f}', f'{s["robust_ratio"]:.3f}',
               'yes' if s['limits_ok'] else 'NO', f'{1e3 * s["plan_s_mean"]:.0f}',
               f'{1e3 * s["robust_plan_s_mean"]:.0f}', f'{1e3 * s["plan_s_max"]:.0f}',
               f'{1e3 * s["setup_s_mean"]:.0f}']
              for method, s in report['summary'].items()]
-    out += _table(['method', 'exact', f'+-{pct:g} %', 'limits_ok', 'plan ms',
-                   f'plan ms +-{pct:g} %', 'max plan ms', 'setup ms'], lines)
+    out += text_table(['method', 'exact', f'+-{pct:g} %', 'limits_ok', 'plan ms',
+                       f'plan ms +-{pct:g} %', 'max plan ms', 'setup ms'], lines)
     out.append('(plan: one plan, mean over the cases; setup: building the planner, for auto the '
                'shaper designs)')
     fixed = {m: s for m, s in report['summary'].items()

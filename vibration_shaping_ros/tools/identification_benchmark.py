@@ -40,6 +40,7 @@ from typing import Callable, Dict, List, Optional, Sequence, TextIO, Tuple
 import numpy as np
 from scipy.signal import find_peaks
 
+from .tables import text_table
 from ..core.flexible_axis import FlexibleAxis
 from ..core.identification import IdentificationError, identify
 from ..core.limits import JointLimits, Mode
@@ -479,13 +480,6 @@ def run(quick: bool = False, seed: int = 0,
             'elapsed_s': time.perf_counter() - began}
 
 
-def _table(header: Sequence[str], lines: Sequence[Sequence[str]]) -> List[str]:
-    cells = [list(header)] + [list(line) for line in lines]
-    widths = [max(len(row[i]) for row in cells) for i in range(len(header))]
-    return ['  '.join(cell.ljust(width) if i == 0 else cell.rjust(width)
-                      for i, (cell, width) in enumerate(zip(row, widths))) for row in cells]
-
-
 def _pct(value: Optional[float], digits: int = 3) -> str:
     if value is None:
         return '-'
@@ -537,9 +531,9 @@ def format_report(report: Dict[str, object]) -> str:
                 'yes' if mode['feasible'] else 'NO', verdict,
                 _pct(mode['fft_frequency_bias']), _num(mode['fft_damping_bias']),
                 _num(mode['log_damping_bias'])])
-    out += _table(['case', 'f Hz', 'z', 'share %', 'max |df| %', 'f RMS/CRB', 'max |dz|',
-                   'z RMS/CRB', 'limits', '2CRB ok', 'trials', 'FFT-HP df %', 'FFT-HP dz',
-                   'log-dec dz'], lines)
+    out += text_table(['case', 'f Hz', 'z', 'share %', 'max |df| %', 'f RMS/CRB', 'max |dz|',
+                       'z RMS/CRB', 'limits', '2CRB ok', 'trials', 'FFT-HP df %', 'FFT-HP dz',
+                       'log-dec dz'], lines)
     out.append('(* = under the share a target applies to; "trials" = trials meeting every '
                'target; MISS (CRB) = missed on a mode whose target is tighter than 2 x CRB)')
     for case in report['cases']:
@@ -568,9 +562,9 @@ def format_report(report: Dict[str, object]) -> str:
                       _num(ours['frequency_bias_hz'], 2), _num(ours['damping_bias'], 2),
                       f'{row["bootstrap_over_observed"][0]:.2f}',
                       f'{row["bootstrap_over_observed"][1]:.2f}', str(len(row['refusals']))])
-    out += _table(['mode', 'peak SNR', 'trials', 'CRB f Hz', 'CRB z', 'f RMS/CRB',
-                   'z RMS/CRB', 'f bias Hz', 'z bias', 'boot/obs f', 'boot/obs z',
-                   'refused'], lines)
+    out += text_table(['mode', 'peak SNR', 'trials', 'CRB f Hz', 'CRB z', 'f RMS/CRB',
+                       'z RMS/CRB', 'f bias Hz', 'z bias', 'boot/obs f', 'boot/obs z',
+                       'refused'], lines)
     out += ['', '3. Baselines on the same signals (bias = mean error; RMS / CRB):']
     lines = []
     for row in report['efficiency']:
@@ -582,8 +576,8 @@ def format_report(report: Dict[str, object]) -> str:
                           _pct(b['damping_bias'] / row['damping']),
                           f'{b["frequency_rms_over_crb"]:.3g}',
                           f'{b["damping_rms_over_crb"]:.3g}', str(b['failed'])])
-    out += _table(['mode', 'SNR', 'method', 'f bias %', 'z bias % of z', 'f RMS/CRB',
-                   'z RMS/CRB', 'failed'], lines)
+    out += text_table(['mode', 'SNR', 'method', 'f bias %', 'z bias % of z', 'f RMS/CRB',
+                       'z RMS/CRB', 'failed'], lines)
     out.append('')
     summary = report['summary']
     by_verdict = {v: [c['name'] for c in report['cases'] if c['verdict'] == v]
