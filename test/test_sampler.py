@@ -144,3 +144,38 @@ def test_a_sampled_motion_is_freed_without_the_cyclic_collector():
     finally:
         if enabled:
             gc.enable()
+
+
+@pytest.mark.parametrize('method', ['damped_jerk+zv', 'jerk_limited+zvd', 'ruckig+ei',
+                                    'quintic'])
+def test_table_samples_as_the_motion_and_needs_it_no_more(method):
+    """
+    A SampleTable (every interval's data at once) samples as the lazy sampler does.
+
+    It pickles (what crosses from the trajectory_generator's planner process), keeps no
+    reference to the motion, and shifted(delay) is the table of the delayed motion.
+    """
+    import pickle
+
+    motion = MotionPlanner.from_method(method, LIMITS, MODES).plan(0.2, 1.1, ROS_EPOCH / 1e6)
+    times = off_event_times(motion)
+    table = pickle.loads(pickle.dumps(motion.sampler.table()))
+    assert len(table) == len(motion.sampler)
+    expected = motion.evaluate(times)
+    scale = np.max(np.abs(expected), axis=1) + 1.0
+    del motion  # the table stands alone
+    actual = np.array([table.state(t) for t in times]).T
+    assert np.all(np.abs(actual - expected) <= 1e-11 * scale[:, None])
+    again = MotionPlanner.from_method(method, LIMITS, MODES).plan(0.2, 1.1, ROS_EPOCH / 1e6)
+    delayed = again.delayed(0.3)
+    shifted = table.shifted(0.3)
+    for time in off_event_times(delayed):
+        np.testing.assert_allclose(shifted.state(time), delayed.state_at(time), rtol=0,
+                                   atol=1e-11 * LIMITS.max_jerk)
+
+
+def test_table_of_a_gone_motion_is_refused():
+    """A lazy sampler whose motion is gone cannot fill a table (nor a row)."""
+    sampler = MotionPlanner.from_method('damped_jerk+zv', LIMITS, MODES).plan(0.2, 1.1).sampler
+    with pytest.raises(RuntimeError, match='no longer exists'):
+        sampler.table()

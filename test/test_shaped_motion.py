@@ -78,6 +78,116 @@ def test_step_jerk_peak_refuses_other_references():
         jerky.smoothed_step_jerk_peak()
 
 
+def numpy_step_jerk_peak(breaks, accelerations, smoothing, shaper):
+    """
+    The peak of the step jerk as it was computed before the sweep: every kernel evaluated.
+
+    Kernels summed at both ends of every interval between event times, the active ones found
+    at the interval's midpoint (numpy, vectorised): an independent formulation of the same
+    closed form, the oracle of the sweep (shaped_motion.step_jerk_peak) and of the planner
+    that uses it.
+    """
+    breaks = np.asarray(breaks, dtype=float)
+    steps = np.diff(np.concatenate([[0.0], accelerations, [0.0]]))
+    starts = (breaks[:, None] + shaper.times[None, :]).ravel()
+    weights = (steps[:, None] * shaper.amplitudes[None, :]).ravel()
+    delays = (breaks[:, None] + np.array([0.0, smoothing.length])[None, :]).ravel()
+    events = np.unique((delays[:, None] + shaper.times[None, :]).ravel())
+    middle = 0.5 * (events[:-1] + events[1:])[:, None] - starts[None, :]
+    active = (middle > 0.0) & (middle < smoothing.length)
+    peak = 0.0
+    for ends in (events[:-1], events[1:]):
+        lag = np.clip(ends[:, None] - starts[None, :], 0.0, smoothing.length)
+        values = (active * np.exp(-smoothing.decay * lag)) @ weights
+        peak = max(peak, float(np.max(np.abs(values), initial=0.0)))
+    return smoothing.height * peak
+
+
+def random_smoothed_cases(count, seed):
+    """(planner, start, goal, start time): smoothed methods, long and very short moves."""
+    rng = np.random.default_rng(seed)
+    methods = ['damped_jerk', 'jerk_limited', 'damped_jerk+zv', 'damped_jerk+zvd',
+               'jerk_limited+ei', 'damped_jerk+mzv']
+    for index in range(count):
+        limits = JointLimits(rng.uniform(0.5, 3.0), rng.uniform(2.0, 15.0),
+                             rng.uniform(20.0, 300.0))
+        modes = (Mode(rng.uniform(1.0, 20.0), rng.uniform(0.0, 0.3)),
+                 Mode(rng.uniform(5.0, 40.0), rng.uniform(0.0, 0.2)))
+        periods = None if index % 5 else int(rng.integers(1, 4))
+        planner = MotionPlanner.from_method(methods[index % len(methods)], limits, modes)
+        if periods is not None:
+            planner = replace(planner, periods=periods)
+        start = rng.uniform(-1.0, 1.0)
+        scale = (1.0, 0.1, 0.01)[index % 3]
+        yield planner, start, start + scale * rng.uniform(-2.0, 2.0), rng.uniform(0.0, 2e3)
+
+
+def test_step_jerk_peak_sweep_equals_every_kernel_summed():
+    """The sweep and the vectorised formula agree (random trapezoids, steps that coincide)."""
+    from vibration_shaping_ros.core.shaped_motion import step_jerk_peak
+    from vibration_shaping_ros.core.shapers import shaper_for_modes
+    from vibration_shaping_ros.core.smoothing import SmoothingFilter
+
+    rng = np.random.default_rng(11)
+    shapers = [shaper_for_modes(name, (Mode(f, z),)) for name, f, z in (
+        ('none', 1.0, 0.0), ('zv', 13.0, 0.05), ('zvd', 4.0, 0.0), ('ei', 21.0, 0.02))]
+    for index in range(300):
+        mode = Mode(rng.uniform(1.0, 30.0), rng.uniform(0.0, 0.4))
+        smoothing = SmoothingFilter.for_mode(mode, int(rng.integers(1, 4)), index % 2 == 0)
+        shaper = shapers[index % len(shapers)]
+        widths = rng.uniform(0.001, 0.3, int(rng.integers(1, 6)))
+        if index % 3 == 0:  # a width equal to the kernel: starts and ends coincide
+            widths[0] = smoothing.length
+        breaks = (rng.uniform(0.0, 100.0) + np.concatenate([[0.0], np.cumsum(widths)])).tolist()
+        accelerations = rng.choice([-4.0, 0.0, 2.5, 4.0], len(widths)).tolist()
+        expected = numpy_step_jerk_peak(breaks, accelerations, smoothing, shaper)
+        assert step_jerk_peak(breaks, accelerations, smoothing, shaper) == pytest.approx(
+            expected, rel=1e-11, abs=1e-12 * smoothing.height)
+
+
+def test_fit_evaluates_the_motion_it_builds_exactly():
+    """The planner's tries (no motion built) give the built motion's peak jerk and duration."""
+    from vibration_shaping_ros.core.smoothing import SmoothingFilter
+
+    for planner, start, goal, start_time in random_smoothed_cases(30, 3):
+        for periods in (1, 2):
+            smoothing = SmoothingFilter.for_mode(planner.modes[0], periods,
+                                                 planner.profile == 'damped_jerk')
+            acceleration = planner.limits.max_acceleration * 0.7
+            motion = planner._motion(planner._reference_planner(acceleration), smoothing,
+                                     start, goal, start_time)
+            assert planner._step_jerk_peak(smoothing, acceleration, start, goal,
+                                           start_time) == (motion.smoothed_step_jerk_peak(),
+                                                           motion.duration)
+
+
+def test_planner_equals_the_one_on_every_kernel_summed(monkeypatch):
+    """
+    The jerk tuning gives the motions it gave with the previous peak formula.
+
+    Both runs take the same steps; the two formulas of the peak differ by rounding only
+    (1e-13), so the bracket's iterates may differ as much and the acceleration found by
+    its tolerance (1e-4 relative): the smoothing length is the same, the durations within
+    1e-5, and both motions hold the limits.
+    """
+    from vibration_shaping_ros.core import methods
+
+    cases = list(random_smoothed_cases(90, 7))
+    now = [planner.plan(start, goal, start_time) for planner, start, goal, start_time in cases]
+    monkeypatch.setattr(methods, 'step_jerk_peak', numpy_step_jerk_peak)
+    before = [planner.plan(start, goal, start_time)
+              for planner, start, goal, start_time in cases]
+    identical = 0
+    for new, old in zip(now, before):
+        assert new.smoothing == old.smoothing
+        assert new.duration == pytest.approx(old.duration, rel=1e-5)
+        assert new.planner.max_acceleration == pytest.approx(old.planner.max_acceleration,
+                                                             rel=2e-4)
+        assert new.limit_violations() == () and old.limit_violations() == ()
+        identical += np.array_equal(new.reference.coefficients, old.reference.coefficients)
+    assert identical >= 0.8 * len(cases)  # most take exactly the same steps
+
+
 @pytest.mark.parametrize('method', ['damped_jerk+zv', 'jerk_limited+zvd', 'ruckig+zvd',
                                     'quintic+zv', 'trapezoid+ei'])
 def test_synchronized_motions_end_together_within_limits_and_keep_cancelling(method):

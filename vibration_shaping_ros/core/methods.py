@@ -26,8 +26,9 @@ import math
 from typing import Optional, Sequence, Tuple
 
 from .limits import JointLimits, Mode
-from .reference import PiecewiseReference
-from .shaped_motion import LIMIT_TOLERANCE, ReferencePlanner, ShapedMotion
+from .reference import PiecewiseReference, ruckig_pieces
+from .shaped_motion import (LIMIT_TOLERANCE, ReferencePlanner, ShapedMotion,
+                            step_jerk_peak)
 from .shapers import shaper_for_modes, SHAPER_NAMES
 from .smoothing import SmoothingFilter
 
@@ -143,7 +144,7 @@ class MotionPlanner:
         """Smallest m (jerk_limited), or fastest (m, reference acceleration) (damped_jerk)."""
         mode, limits = self.modes[0], self.limits
         damped = self.profile == 'damped_jerk'
-        best: Optional[ShapedMotion] = None
+        best: Optional[Tuple[float, float, SmoothingFilter]] = None  # duration, acceleration
         # |jerk| <= 2 k A / Tj always, so this many periods always suffice at full acceleration.
         probe = SmoothingFilter.for_mode(mode, 1, damped)
         enough = (2.0 * probe.jerk_factor * limits.max_acceleration
@@ -152,39 +153,49 @@ class MotionPlanner:
         choices = [self.periods] if fixed else range(1, max(1, math.ceil(enough)) + 2)
         for periods in choices:
             smoothing = SmoothingFilter.for_mode(mode, periods, damped)
-            if best is not None and smoothing.length >= best.duration:
+            if best is not None and smoothing.length >= best[0]:
                 break
             acceleration = limits.max_acceleration
             if damped or fixed:
                 acceleration = min(acceleration,
                                    limits.max_jerk * smoothing.length / smoothing.jerk_factor)
-            motion = self._fit_acceleration(smoothing, acceleration, start, goal, start_time,
-                                            lower=damped or fixed)
-            if motion is not None and (best is None or motion.duration < best.duration):
-                best = motion
+            fit = self._fit_acceleration(smoothing, acceleration, start, goal, start_time,
+                                         lower=damped or fixed,
+                                         beat=None if best is None else best[0])
+            if fit is not None and (best is None or fit[0] < best[0]):
+                best = fit + (smoothing,)
                 # At full acceleration a longer filter only adds its length: stop here.
-                if not damped or motion.planner.max_acceleration >= limits.max_acceleration:
+                if not damped or fit[1] >= limits.max_acceleration:
                     break
         if best is None:
             raise RuntimeError(f'no {self.profile} motion from {start} to {goal} holds the '
                                f'jerk limit')
-        return best
+        _, acceleration, smoothing = best
+        return self._motion(self._reference_planner(acceleration), smoothing, start, goal,
+                            start_time)
 
     def _fit_acceleration(self, smoothing: SmoothingFilter, acceleration: float, start: float,
-                          goal: float, start_time: float,
-                          lower: bool) -> Optional[ShapedMotion]:
+                          goal: float, start_time: float, lower: bool,
+                          beat: Optional[float] = None) -> Optional[Tuple[float, float]]:
         """
-        Return the motion at `acceleration`, or (if `lower`) at the largest lower one that fits.
+        Return (duration, acceleration) of the motion at `acceleration`, or (if `lower`) at
+        the largest lower one that fits.
 
         A lower acceleration fits when the exact peak jerk of its motion (closed form on the
-        trapezoidal reference) holds the limit (phases overlap on short moves).
+        trapezoidal reference) holds the limit (phases overlap on short moves). The tries
+        need only the reference's breaks and accelerations (_step_jerk_peak): no motion is
+        built. None if nothing fits, or if no motion at or below `acceleration` can be
+        shorter than `beat` (s; a lower acceleration only makes the reference longer).
         """
         limit = self.limits.max_jerk * (1.0 + LIMIT_TOLERANCE)
+        jerk, duration = self._step_jerk_peak(smoothing, acceleration, start, goal, start_time)
+        if beat is not None and duration >= beat * (1.0 + 1e-12):  # (1e-12: beyond rounding)
+            return None
         rejected = None
-        for _ in range(40):
-            motion = self._motion(self._reference_planner(acceleration), smoothing, start, goal,
-                                  start_time)
-            jerk = motion.smoothed_step_jerk_peak()
+        for attempt in range(40):
+            if attempt:
+                jerk, duration = self._step_jerk_peak(smoothing, acceleration, start, goal,
+                                                      start_time)
             if jerk <= limit:
                 break
             if not lower or not math.isfinite(jerk):
@@ -193,31 +204,48 @@ class MotionPlanner:
             acceleration *= min(0.95, self.limits.max_jerk / jerk)
         else:
             return None
-        if rejected is None:
-            return motion
-        # The steps above undershoot the largest acceleration that fits: close the bracket
-        # [fits, breaks the limit] on the excess jerk, by regula falsi with the Illinois
-        # modification (both ends move), to 1e-4 of the acceleration.
-        (low, low_excess), (high, high_excess) = (acceleration, jerk - limit), rejected
-        side = 0
-        while high - low > 1e-4 * high:
-            middle = (low * high_excess - high * low_excess) / (high_excess - low_excess)
-            inset = 0.01 * (high - low)  # strictly inside, so the bracket always shrinks
-            middle = min(max(middle, low + inset), high - inset)
-            candidate = self._motion(self._reference_planner(middle), smoothing, start, goal,
-                                     start_time)
-            excess = candidate.smoothed_step_jerk_peak() - limit
-            if excess <= 0.0:
-                low, low_excess, motion = middle, excess, candidate
-                if side < 0:
-                    high_excess *= 0.5
-                side = -1
-            else:
-                high, high_excess = middle, excess
-                if side > 0:
-                    low_excess *= 0.5
-                side = 1
-        return motion
+        if rejected is not None:
+            # The steps above undershoot the largest acceleration that fits: close the
+            # bracket [fits, breaks the limit] on the excess jerk, by regula falsi with the
+            # Illinois modification (both ends move), to 1e-4 of the acceleration.
+            (low, low_excess), (high, high_excess) = (acceleration, jerk - limit), rejected
+            side = 0
+            while high - low > 1e-4 * high:
+                middle = (low * high_excess - high * low_excess) / (high_excess - low_excess)
+                inset = 0.01 * (high - low)  # strictly inside, so the bracket always shrinks
+                middle = min(max(middle, low + inset), high - inset)
+                jerk, length = self._step_jerk_peak(smoothing, middle, start, goal, start_time)
+                excess = jerk - limit
+                if excess <= 0.0:
+                    low, low_excess, acceleration, duration = middle, excess, middle, length
+                    if side < 0:
+                        high_excess *= 0.5
+                    side = -1
+                else:
+                    high, high_excess = middle, excess
+                    if side > 0:
+                        low_excess *= 0.5
+                    side = 1
+        return duration, acceleration
+
+    def _step_jerk_peak(self, smoothing: SmoothingFilter, acceleration: float, start: float,
+                        goal: float, start_time: float) -> Tuple[float, float]:
+        """
+        Return the exact peak jerk and the duration of the motion at `acceleration`.
+
+        The same as the motion's smoothed_step_jerk_peak() and duration, without building
+        it: its reference's breaks and accelerations come from the same ruckig call
+        (ruckig_pieces), the duration adds the span of its filters as ShapedMotion does.
+        """
+        planner = self._reference_planner(acceleration)
+        pieces = ruckig_pieces((start, 0.0, 0.0), goal, planner.max_velocity,
+                               planner.max_acceleration, planner.max_jerk, start_time)
+        span = smoothing.length + self._shaper.duration
+        if pieces is None:  # at rest: no acceleration step
+            return 0.0, PiecewiseReference.at_rest(goal, start_time).end_time + span - start_time
+        breaks, rows = pieces
+        return (step_jerk_peak(breaks, [2.0 * row[2] for row in rows], smoothing, self._shaper),
+                breaks[-1] + span - start_time)
 
 
 def plan(method: str, start: float, goal: float, limits: JointLimits, modes: Sequence[Mode],

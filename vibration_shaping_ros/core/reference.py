@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Optional, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -72,9 +72,10 @@ class PiecewiseReference:
         coefficients = np.asarray(self.coefficients, dtype=float).reshape(-1, DEGREE + 1)
         if breaks.ndim != 1 or len(breaks) != len(coefficients) + 1:
             raise ValueError('breaks must have one entry more than there are pieces')
-        if not np.all(np.isfinite(breaks)) or not np.all(np.isfinite(coefficients)):
+        # (array methods: numpy's function wrappers cost more than these small checks)
+        if not (np.isfinite(breaks).all() and np.isfinite(coefficients).all()):
             raise ValueError('reference breaks and coefficients must be finite')
-        if np.any(np.diff(breaks) <= 0.0):
+        if (breaks[1:] <= breaks[:-1]).any():
             raise ValueError('reference breaks must increase strictly')
         if self.final is not None:
             if not math.isfinite(self.final):
@@ -218,18 +219,21 @@ def _pieces_from_phases(start: float, durations: ArrayLike, positions: ArrayLike
     return breaks, rows
 
 
-def ruckig_reference(state: State, goal: float, max_velocity: float, max_acceleration: float,
-                     max_jerk: float, start_time: float = 0.0) -> PiecewiseReference:
+def ruckig_pieces(state: State, goal: float, max_velocity: float, max_acceleration: float,
+                  max_jerk: float, start_time: float = 0.0
+                  ) -> Optional[Tuple[List[float], List[List[float]]]]:
     """
-    Plan the time-optimal move from `state` to rest at `goal` (ruckig), stored exactly.
+    Return the breaks and pieces of ruckig's time-optimal move, or None at rest already.
 
-    `max_jerk = inf` plans the acceleration-limited move (piecewise-constant acceleration).
-    Raises RuntimeError if ruckig finds no trajectory.
+    Each piece is [p, v, a / 2, j / 6, 0, 0] (ascending coefficients, absolute position p) on
+    [breaks[k], breaks[k + 1]]: what ruckig_reference stores (before pinning the goal), for
+    callers that only need the breaks and the accelerations. Raises RuntimeError if ruckig
+    finds no trajectory.
     """
     position, velocity, acceleration = (float(x) for x in state)
     infinite_jerk = math.isinf(max_jerk)
     if abs(goal - position) < 1e-12 and abs(velocity) < 1e-12 and abs(acceleration) < 1e-12:
-        return PiecewiseReference.at_rest(goal, start_time)
+        return None
     request = InputParameter(1)
     request.current_position = [position]
     request.current_velocity = [velocity]
@@ -256,7 +260,8 @@ def ruckig_reference(state: State, goal: float, max_velocity: float, max_acceler
         jerks = [0.0] * count if infinite_jerk else list(part.j)[:count]
         phases.append((list(part.t), list(part.p)[:count], list(part.v)[:count],
                        accelerations, jerks))
-    breaks, rows = [], []
+    breaks: List[float] = []
+    rows: List[List[float]] = []
     time = start_time
     for durations, p, v, a, j in phases:
         part_breaks, part_rows = _pieces_from_phases(time, durations, p, v, a, j)
@@ -264,16 +269,32 @@ def ruckig_reference(state: State, goal: float, max_velocity: float, max_acceler
             breaks = breaks[:-1] + part_breaks
             rows += part_rows
             time = part_breaks[-1]
-    if not rows:
+    return (breaks, rows) if rows else None
+
+
+def ruckig_reference(state: State, goal: float, max_velocity: float, max_acceleration: float,
+                     max_jerk: float, start_time: float = 0.0) -> PiecewiseReference:
+    """
+    Plan the time-optimal move from `state` to rest at `goal` (ruckig), stored exactly.
+
+    `max_jerk = inf` plans the acceleration-limited move (piecewise-constant acceleration).
+    Raises RuntimeError if ruckig finds no trajectory.
+    """
+    pieces = ruckig_pieces(state, goal, max_velocity, max_acceleration, max_jerk, start_time)
+    if pieces is None:
         return PiecewiseReference.at_rest(goal, start_time)
-    coefficients = np.array(rows)
-    coefficients[:, 0] -= position
+    breaks, rows = pieces
+    position = float(state[0])
+    for row in rows:
+        row[0] -= position
     # The final piece's end point is ruckig's target up to rounding; pin it (and, exactly, the
-    # position from the end on).
-    reference = PiecewiseReference(np.array(breaks), coefficients, position)
-    error = goal - reference.final_position
-    coefficients[-1, 0] += error
-    return PiecewiseReference(np.array(breaks), coefficients, position, float(goal))
+    # position from the end on). (Horner's rule, as numpy's polyval evaluates it.)
+    width = breaks[-1] - breaks[-2]
+    end = 0.0
+    for coefficient in reversed(rows[-1]):
+        end = coefficient + end * width
+    rows[-1][0] += goal - (position + end)
+    return PiecewiseReference(np.array(breaks), np.array(rows), position, float(goal))
 
 
 def _boundary_polynomial(state: State, goal: float, duration: float,

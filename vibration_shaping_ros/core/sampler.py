@@ -14,7 +14,9 @@ tau^(6-k) phi_(6-k)(-s tau). Intervals are cut so that |s tau| <= 1 about their 
 the series truncated after PHI_TERMS terms is exact to rounding; the Taylor data y^(n)(c) come
 from the chain's own exact evaluator (ShapedMotion.evaluate), once per interval, on its first
 sample. A sample then costs a bisection and a few dozen floating-point operations in plain
-Python (no numpy call), which is what a node streaming at 1 kHz needs.
+Python (no numpy call), which is what a node streaming at 1 kHz needs. A SampleTable holds
+the data of every interval as plain floats: it is computed where the motion is planned and
+sampled where it is streamed (the trajectory_generator's two processes).
 """
 from __future__ import annotations
 
@@ -55,61 +57,46 @@ def phi_3_to_6(x: float) -> Tuple[float, float, float, float]:
     return 1.0 / 6.0 + x * phi4, phi4, phi5, phi6
 
 
-class MotionSampler:
+class SampleTable:
     """
-    Position, velocity, acceleration and jerk of one ShapedMotion at one instant, exact.
+    Position, velocity, acceleration and jerk of a motion at one instant, from plain floats.
 
-    `MotionSampler.of(motion)` lays out the intervals (tens of microseconds); the Taylor data
-    of an interval are computed on its first sample (one exact evaluation, tens of
-    microseconds) and kept, so planning stays cheap and a sample takes a few microseconds.
-    It agrees with ShapedMotion.evaluate to rounding, is right-continuous at event times,
-    rests at the start position before the first event and at the goal from `end_time` on.
+    The intervals of the motion (starts, expansion points) and the Taylor data about each
+    expansion point: a sample is a bisection and a few dozen floating-point operations in
+    plain Python, no numpy call. A table holds no reference to its motion and pickles as
+    lists of floats, so it can be computed in one process and sampled in another
+    (MotionSampler.table). Right-continuous at event times; it rests at `start_sample` before
+    the first interval and at `end_sample` from `end_time` on.
     """
 
-    def __init__(self, motion: 'ShapedMotion', starts: List[float], centers: List[float],
-                 rows: Optional[List[Optional[Row]]] = None) -> None:
-        # A weak reference: the motion keeps its sampler (ShapedMotion.sampler), and a strong
-        # one back would make every motion a reference cycle, freed only by the cyclic GC.
-        self._motion = weakref.ref(motion)
+    __slots__ = ('_starts', '_centers', '_rows', 'decay', 'end_time', 'start_sample',
+                 'end_sample')
+
+    def __init__(self, starts: List[float], centers: List[float], rows: List[Optional[Row]],
+                 decay: float, end_time: float, start_sample: Sample,
+                 end_sample: Sample) -> None:
         self._starts = starts  # interval starts (s), increasing
         self._centers = centers  # expansion point of each interval (s)
-        # Taylor data about each centre, shared with delayed copies (a shift leaves them alone)
-        self._rows = rows if rows is not None else [None] * len(centers)
-        self.decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
-        self.end_time = float(motion.end_time)
-        self.start_sample: Sample = (float(motion.start_position), 0.0, 0.0, 0.0)
-        self.end_sample: Sample = (float(motion.goal), 0.0, 0.0, 0.0)
-
-    @classmethod
-    def of(cls, motion: 'ShapedMotion') -> 'MotionSampler':
-        """Lay out `motion`'s intervals: its event times, cut so that |s tau| <= 1."""
-        decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
-        events = motion.event_times()
-        widths = np.diff(events)
-        cuts = np.maximum(1, np.ceil(decay * widths / _MAX_DECAY_SPAN)).astype(int)
-        within = np.arange(cuts.sum()) - np.repeat(np.cumsum(cuts) - cuts, cuts)
-        starts = events[:-1].repeat(cuts) + widths.repeat(cuts) * within / cuts.repeat(cuts)
-        centers = 0.5 * (starts + np.append(starts[1:], events[-1]))
-        return cls(motion, starts.tolist(), centers.tolist())
-
-    def delayed(self, motion: 'ShapedMotion', delay: float) -> 'MotionSampler':
-        """Return the sampler of `motion`, this sampler's motion started `delay` s later."""
-        return MotionSampler(motion, [start + delay for start in self._starts],
-                             [center + delay for center in self._centers], self._rows)
+        self._rows = rows  # Taylor data about each centre (None: not computed yet)
+        self.decay = decay  # the smoothing decay s (1/s), 0 without one
+        self.end_time = end_time
+        self.start_sample = start_sample
+        self.end_sample = end_sample
 
     def __len__(self) -> int:
         """Return the number of intervals."""
         return len(self._starts)
 
+    def shifted(self, delay: float) -> 'SampleTable':
+        """Return the table of the same motion started `delay` s later (rows shared)."""
+        return SampleTable([start + delay for start in self._starts],
+                           [center + delay for center in self._centers], self._rows,
+                           self.decay, self.end_time + delay, self.start_sample,
+                           self.end_sample)
+
     def _row(self, index: int) -> Row:
-        """Compute and keep the Taylor data of interval `index`."""
-        motion = self._motion()
-        if motion is None:
-            raise RuntimeError('the motion of this sampler no longer exists')
-        taylor = motion.evaluate([self._centers[index]], MAX_ORDERS)[:, 0] * _SCALE
-        row = tuple(taylor.tolist())
-        self._rows[index] = row
-        return row
+        """Return the Taylor data of interval `index` (a table has all of them)."""
+        raise RuntimeError(f'interval {index} of this table has no Taylor data')
 
     def state(self, time: float) -> Sample:
         """Return (position, velocity, acceleration, jerk) at `time` (s)."""
@@ -134,3 +121,67 @@ class MotionSampler:
                         + b * t2 * t2 * phi4)
         jerk = 6.0 * a3 + tau * (24.0 * a4 + tau * 60.0 * a5) + b * t3 * phi3
         return position, velocity, acceleration, jerk
+
+
+class MotionSampler(SampleTable):
+    """
+    The SampleTable of one ShapedMotion, its Taylor data computed on demand, exact.
+
+    `MotionSampler.of(motion)` lays out the intervals (tens of microseconds); the Taylor data
+    of an interval are computed on its first sample (one exact evaluation, tens of
+    microseconds) and kept, so planning stays cheap and a sample takes a few microseconds;
+    `table()` computes all of them at once. It agrees with ShapedMotion.evaluate to rounding.
+    """
+
+    __slots__ = ('_motion',)
+
+    def __init__(self, motion: 'ShapedMotion', starts: List[float], centers: List[float],
+                 rows: Optional[List[Optional[Row]]] = None) -> None:
+        super().__init__(starts, centers, rows if rows is not None else [None] * len(centers),
+                         float(motion.smoothing.decay) if motion.smoothing else 0.0,
+                         float(motion.end_time), (float(motion.start_position), 0.0, 0.0, 0.0),
+                         (float(motion.goal), 0.0, 0.0, 0.0))
+        # A weak reference: the motion keeps its sampler (ShapedMotion.sampler), and a strong
+        # one back would make every motion a reference cycle, freed only by the cyclic GC.
+        # The rows are shared with delayed copies (a shift leaves them alone).
+        self._motion = weakref.ref(motion)
+
+    @classmethod
+    def of(cls, motion: 'ShapedMotion') -> 'MotionSampler':
+        """Lay out `motion`'s intervals: its event times, cut so that |s tau| <= 1."""
+        decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
+        events = motion.event_times().tolist()
+        starts = []
+        for left, right in zip(events, events[1:]):  # (a few dozen: plain floats are faster)
+            width = right - left
+            cuts = max(1, math.ceil(decay * width / _MAX_DECAY_SPAN))
+            starts += [left + width * within / cuts for within in range(cuts)]
+        ends = starts[1:] + events[-1:]
+        return cls(motion, starts, [0.5 * (start + end) for start, end in zip(starts, ends)])
+
+    def delayed(self, motion: 'ShapedMotion', delay: float) -> 'MotionSampler':
+        """Return the sampler of `motion`, this sampler's motion started `delay` s later."""
+        return MotionSampler(motion, [start + delay for start in self._starts],
+                             [center + delay for center in self._centers], self._rows)
+
+    def _taylor(self, indices: List[int]) -> None:
+        """Compute and keep the Taylor data of the intervals `indices` (one evaluation)."""
+        motion = self._motion()
+        if motion is None:
+            raise RuntimeError('the motion of this sampler no longer exists')
+        values = motion.evaluate([self._centers[i] for i in indices], MAX_ORDERS).T * _SCALE
+        for index, row in zip(indices, values.tolist()):
+            self._rows[index] = tuple(row)
+
+    def _row(self, index: int) -> Row:
+        """Compute and keep the Taylor data of interval `index`."""
+        self._taylor([index])
+        return self._rows[index]
+
+    def table(self) -> SampleTable:
+        """Return a SampleTable with the Taylor data of every interval (computed at once)."""
+        missing = [index for index, row in enumerate(self._rows) if row is None]
+        if missing:
+            self._taylor(missing)
+        return SampleTable(list(self._starts), list(self._centers), list(self._rows),
+                           self.decay, self.end_time, self.start_sample, self.end_sample)

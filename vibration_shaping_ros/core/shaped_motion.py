@@ -196,23 +196,12 @@ class ShapedMotion:
         event times it is C e^{-s t}, monotone, so its peak is a limit at an interval end.
         Raises ValueError for any other motion.
         """
-        coefficients = self.reference.coefficients
-        if self.smoothing is None or np.any(coefficients[:, 3:] != 0.0):
+        rows = self.reference.coefficients.tolist()
+        if self.smoothing is None or any(row[3] or row[4] or row[5] for row in rows):
             raise ValueError('the step jerk peak needs a smoothing filter and a reference of '
                              'piecewise constant acceleration')
-        steps = np.diff(np.concatenate([[0.0], 2.0 * coefficients[:, 2], [0.0]]))
-        starts = (self.reference.breaks[:, None] + self.shaper.times[None, :]).ravel()
-        weights = (steps[:, None] * self.shaper.amplitudes[None, :]).ravel()
-        events = self.event_times()
-        kernel = self.smoothing
-        middle = 0.5 * (events[:-1] + events[1:])[:, None] - starts[None, :]
-        active = (middle > 0.0) & (middle < kernel.length)  # which kernels act in interval k
-        peak = 0.0
-        for ends in (events[:-1], events[1:]):
-            lag = np.clip(ends[:, None] - starts[None, :], 0.0, kernel.length)
-            values = (active * np.exp(-kernel.decay * lag)) @ weights
-            peak = max(peak, float(np.max(np.abs(values), initial=0.0)))
-        return kernel.height * peak
+        return step_jerk_peak(self.reference.breaks.tolist(), [2.0 * row[2] for row in rows],
+                              self.smoothing, self.shaper)
 
     def limit_violations(self, since: float = -math.inf) -> Tuple[str, ...]:
         """Names of the limits the output breaks from `since` on (empty if none)."""
@@ -311,3 +300,46 @@ def synchronized(motions: Sequence[ShapedMotion]) -> List[ShapedMotion]:
     """Stretch motions planned from rest to end together, with the slowest (see stretched)."""
     end = max(motion.end_time for motion in motions)
     return [motion.stretched(end) for motion in motions]
+
+
+def step_jerk_peak(breaks: Sequence[float], accelerations: Sequence[float],
+                   smoothing: SmoothingFilter, shaper: Shaper) -> float:
+    """
+    Return the exact peak |jerk| of a piecewise-constant acceleration, smoothed and shaped.
+
+    `accelerations[k]` holds on [breaks[k], breaks[k + 1]] (zero outside). With steps da_k at
+    b_k, the jerk is j(t) = c sum_i A_i sum_k da_k e^{-s (t - t_i - b_k)} over the kernels
+    active at t (t_i + b_k <= t < t_i + b_k + T; c, s, T the kernel's height, decay and
+    length): between consecutive kernel starts and ends it is C e^{-s t}, monotone, so its
+    peak is a one-sided limit at one of them. One sweep over those events (sorted), the sum
+    decaying between them, gives every limit: O(events log events), plain floats.
+    """
+    fade = math.exp(-smoothing.decay * smoothing.length)
+    delays = shaper.times.tolist()
+    amplitudes = shaper.amplitudes.tolist()
+    events = []  # (instant, change of the sum there)
+    previous = 0.0
+    for index, start in enumerate(breaks):
+        acceleration = accelerations[index] if index < len(accelerations) else 0.0
+        step, previous = acceleration - previous, acceleration
+        if step:
+            end = start + smoothing.length
+            for delay, amplitude in zip(delays, amplitudes):
+                events.append((start + delay, amplitude * step))
+                events.append((end + delay, -amplitude * step * fade))
+    events.sort(key=lambda event: event[0])
+    decay = smoothing.decay
+    total = peak = 0.0
+    now = events[0][0] if events else 0.0
+    index, count = 0, len(events)
+    while index < count:
+        instant = events[index][0]
+        if decay and total:
+            total *= math.exp(-decay * (instant - now))
+        now = instant
+        peak = max(peak, abs(total))  # the limit from the left
+        while index < count and events[index][0] == instant:
+            total += events[index][1]
+            index += 1
+        peak = max(peak, abs(total))  # from the right
+    return smoothing.height * peak
