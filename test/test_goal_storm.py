@@ -9,7 +9,7 @@ it, reach the last valid goal and exit cleanly on SIGINT. The measured figures a
 
 The others: a motion replanned 5000 times keeps a short reference; a move planned at a ROS
 time (~1.8e9 s) with a phase shorter than the time resolution there; a replan the core
-refuses is tried again rather than losing its goal.
+refuses (in the planner process) is tried again rather than losing its goal.
 """
 import contextlib
 import json
@@ -33,9 +33,11 @@ from vibration_shaping_ros.bench import cpu_seconds
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.reference import ruckig_reference
-from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE, ShapedMotion
+from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE
+from vibration_shaping_ros.nodes import trajectory_generator
 
 PUBLISHER = Path(__file__).resolve().parent / 'goal_storm_publisher.py'
+REFUSING = Path(__file__).resolve().parent / 'refusing_planner.py'
 STORM_S = 10.0
 GOAL_RATE_HZ = 1000.0
 SEED = 20240611
@@ -315,24 +317,17 @@ def test_reference_with_a_phase_shorter_than_the_time_resolution():
 
 def test_failed_replan_is_tried_again(rclpy_context, monkeypatch):
     """A replan the core refuses does not lose the goal: a later batch plans it."""
+    # a planner process whose core refuses the first 3 replans
+    monkeypatch.setattr(trajectory_generator, 'PLANNER_COMMAND', [sys.executable, str(REFUSING),
+                                                                  '3'])
     harness = Harness(rclpy_context)
     try:
         node = harness.node
         harness.send_and_wait(['elbow'], [1.2])
-        original = ShapedMotion.replanned
-        refusals = []
-
-        def refusing(motion, time_, goal):
-            if len(refusals) < 3:
-                refusals.append(time_)
-                raise RuntimeError(f'no replan to {goal} holds the limits')
-            return original(motion, time_, goal)
-
-        monkeypatch.setattr(ShapedMotion, 'replanned', refusing)
         assert harness.wait_for(lambda: node._now() > node.motions['elbow'].start_time + 0.2)
         assert node._now() < node.motions['elbow'].end_time  # still moving
         harness.send_and_wait(['elbow'], [-0.4])
-        assert len(refusals) == 3 and node._replans_failed == 3
+        assert node._replans_failed == 3
         assert harness.wait_for(lambda: abs(harness.setpoints[-1].points[0].positions[2] + 0.4)
                                 < TIGHT and not any(harness.setpoints[-1].points[0].velocities))
         status, values = harness.last_status()

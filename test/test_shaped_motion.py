@@ -80,7 +80,7 @@ def test_step_jerk_peak_refuses_other_references():
 
 def numpy_step_jerk_peak(breaks, accelerations, smoothing, shaper):
     """
-    The peak of the step jerk as it was computed before the sweep: every kernel evaluated.
+    Return the peak of the step jerk as computed before the sweep: every kernel evaluated.
 
     Kernels summed at both ends of every interval between event times, the active ones found
     at the interval's midpoint (numpy, vectorised): an independent formulation of the same

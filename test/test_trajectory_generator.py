@@ -23,10 +23,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
+from vibration_shaping_ros.nodes import planner_process, trajectory_generator
 from vibration_shaping_ros.nodes.parameters import ParameterError
+from vibration_shaping_ros.nodes.planner_process import BuildRequest
 from vibration_shaping_ros.nodes.runtime import make_executor
 from vibration_shaping_ros.nodes.trajectory_generator import (
-    PLANNED_CHUNK,
+    _Batch,
     PLANNED_MAX_DEFER,
     PLANNED_TRAJECTORY_QOS,
     TrajectoryGenerator,
@@ -458,7 +460,8 @@ def test_parameter_change_waits_for_the_next_goal_from_rest(harness):
     assert node.motions['elbow'] is moving  # the motion in progress is untouched
     harness.send_and_wait(['elbow'], [0.5])  # while moving: same filter chain, replanned
     replanned = node.motions['elbow']
-    assert replanned.smoothing is moving.smoothing
+    # the same filter chain (equal: the motions crossed from the planner process)
+    assert replanned.smoothing == moving.smoothing and replanned.shaper == moving.shaper
     assert harness.wait_for(lambda: node._now() > replanned.end_time, timeout=10.0)
     harness.send_and_wait(['elbow'], [-0.5])  # from rest: the new parameters
     assert node.motions['elbow'].smoothing is None
@@ -488,31 +491,101 @@ def test_synchronized_joints_arrive_together_and_the_stream_follows(harness):
     assert rows[-1][1] == pytest.approx([0.9, -0.4, -0.5, 0.6], abs=TIGHT)
 
 
-def test_planned_trajectory_build_yields_to_a_waiting_goal(harness):
-    """A goal that arrives during a ~/planned_trajectory build interrupts it (not forever)."""
+def test_planned_trajectory_waits_while_goals_wait(harness, monkeypatch):
+    """~/planned_trajectory is built when no goal waits for the planner, or once overdue."""
     node = harness.node
-    harness.send_and_wait(['shoulder_pan', 'elbow'], [0.9, -0.8])
-    stamp = node.get_clock().now()
-    calls = []
-
-    def interrupt_second_look():
-        calls.append(1)
-        return len(calls) == 2
-
-    assert node.planned_trajectory(stamp, interrupt=lambda: True) is None
-    assert node.planned_trajectory(stamp, interrupt=interrupt_second_look) is None
-    whole = node.planned_trajectory(stamp, interrupt=lambda: False)
-    assert whole is not None and len(whole.points) > 2 * PLANNED_CHUNK
-    assert len(whole.points) == len(node.planned_trajectory(stamp).points)
-    # the node's criterion: interrupt for a waiting goal unless the plan waited too long
-    assert not node._planned_interrupted()  # no goal waiting
+    harness.send_and_wait(['elbow'], [0.6])
+    assert harness.wait_for(lambda: harness.plans)
+    sent = []
+    monkeypatch.setattr(node.planner, 'send', lambda message: sent.append(message) or True)
     with node._lock:
-        saved = node._planned_wanted
+        node._in_flight = _Batch(0, 0, {}, 0, 0.0, 0.02)  # a batch the planner is planning
+        node._pending = {'wrist': (0.3, 1000)}  # and a goal waiting for the next one
+        node._planned_due, node._build_in_flight = True, False
         node._planned_wanted = time.monotonic()
-        assert not node._planned_overdue()
+        node._dispatch()
+        assert sent == []  # the goals first
         node._planned_wanted = time.monotonic() - PLANNED_MAX_DEFER - 0.01
-        assert node._planned_overdue()
-        node._planned_wanted = saved
+        node._dispatch()
+        assert len(sent) == 1 and isinstance(sent[0], BuildRequest)  # overdue
+        assert set(sent[0].schedules) == set(NAMES) and node._build_in_flight
+        node._dispatch()
+        assert len(sent) == 1  # one build at a time
+        node._in_flight, node._pending, node._build_in_flight = None, {}, False
+
+
+def test_planner_killed_the_stream_goes_on_and_goals_wait_for_its_return(rclpy_context,
+                                                                         monkeypatch):
+    """
+    Kill -9 the planner process mid-motion: the stream goes on, goals wait for its return.
+
+    The stream finishes the motions, /diagnostics reports the fault, goals are refused with
+    the reason until the planner is back, then accepted.
+    """
+    monkeypatch.setattr(planner_process, 'RESTART_PAUSE_S', 1.0)  # a window to send a goal
+    harness = Harness(rclpy_context)
+    try:
+        node = harness.node
+        harness.send_and_wait(['shoulder_lift', 'elbow'], [1.1, -0.9])
+        moving = node.motions
+        first = node.planner.pid
+        os.kill(first, signal.SIGKILL)
+        assert harness.wait_for(lambda: node.planner.state == 'restarting')
+        fault = f'planner process {first} exited (status -9)'
+        assert node.planner.last_fault == fault
+        harness.send_and_wait(['wrist'], [0.5], accepted=False)
+        assert node._last_rejection == (f'planner process restarting after a fault ({fault}): '
+                                        'goal not planned')
+        assert harness.wait_for(lambda: any(
+            {kv.key: kv.value for kv in m.status[0].values}['planner_state'] == 'restarting'
+            for m in harness.diagnostics))
+        status = next(m.status[0] for m in reversed(harness.diagnostics) if {
+            kv.key: kv.value for kv in m.status[0].values}['planner_state'] == 'restarting')
+        values = {kv.key: kv.value for kv in status.values}
+        assert status.level == status.ERROR and 'planner process restarting' in status.message
+        assert values['planner_last_fault'] == fault
+        # the stream went on: the motions in progress, sampled at the stamps, to their goals
+        end = max(motion.end_time for motion in moving.values())
+        assert harness.wait_for(lambda: harness.last_stamp_time() > end + 0.05, 20.0)
+        rows = _stream(harness, since=min(m.start_time for m in moving.values()))
+        _check_stream_matches(rows, moving)
+        assert rows[-1][1][1:3] == pytest.approx([1.1, -0.9], abs=TIGHT)
+        # back: a new process, goals accepted again
+        assert harness.wait_for(lambda: node.planner.ready, 60.0)
+        assert node.planner.pid != first and node.planner.restarts == 1
+        harness.send_and_wait(['wrist'], [0.5])
+        assert harness.wait_for(lambda: abs(harness.setpoints[-1].points[0].positions[3] - 0.5)
+                                < TIGHT, 20.0)
+        assert harness.wait_for(lambda: harness.last_status()[1]['planner_state'] == 'ready')
+        assert harness.last_status()[1]['planner_restarts'] == '1'
+    finally:
+        harness.close()
+
+
+def test_planner_hung_is_killed_and_its_goal_refused(rclpy_context, monkeypatch):
+    """A planner that stops answering (SIGSTOP) is killed after PLANNER_TIMEOUT, restarted."""
+    monkeypatch.setattr(trajectory_generator, 'PLANNER_TIMEOUT', 1.0)
+    harness = Harness(rclpy_context)
+    first = harness.node.planner.pid
+    try:
+        node = harness.node
+        assert harness.wait_for(lambda: node.planner.ready, 60.0)
+        os.kill(first, signal.SIGSTOP)
+        began = time.monotonic()
+        harness.send_and_wait(['elbow'], [0.4], accepted=False)
+        assert time.monotonic() - began >= 1.0
+        fault = f'planner process {first} hung (no reply for 1 s); killed'
+        assert node._last_rejection == f'planner process failed ({fault}): goal not planned'
+        count = len(harness.setpoints)
+        assert harness.wait_for(lambda: len(harness.setpoints) > count + 50)  # streaming
+        assert harness.wait_for(lambda: node.planner.ready, 60.0)
+        harness.send_and_wait(['elbow'], [0.4])
+    finally:
+        try:
+            os.kill(first, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        harness.close()
 
 
 def test_diagnostics_report_state(harness):
@@ -599,6 +672,62 @@ def test_installed_executable_end_to_end(rclpy_context, monkeypatch, tmp_path):
     assert 'Traceback' not in text, text
     assert 'goal elbow=0.5' in text, text
     assert 'profile=damped_jerk shaper=zv rate_hz=500' in text, text  # its YAML section
+
+
+def planner_processes(parent):
+    """Pids of the live planner processes started by process `parent` (the process table)."""
+    found = []
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry}/cmdline', 'rb') as stream:
+                argv = stream.read().split(b'\0')[:-1]
+        except OSError:
+            continue
+        if (b'vibration_shaping_ros.nodes.planner_process' in argv
+                and argv[-1] == str(parent).encode()):
+            found.append(int(entry))
+    return found
+
+
+@pytest.mark.parametrize('stop', ['ctrl-c', 'sigkill'])
+def test_installed_executable_leaves_no_planner_process(monkeypatch, tmp_path, stop):
+    """
+    Stop the node by Ctrl-C or SIGKILL: no planner process is left in the process table.
+
+    Ctrl-C (SIGINT to the process group) ends the node and its planner process cleanly;
+    SIGKILL of the node ends the planner process too (its socket closes).
+    """
+    executable, env = installed_executable(monkeypatch, 'trajectory_generator')
+    out = open(tmp_path / 'out', 'w+')
+    process = subprocess.Popen([executable, '--ros-args', '--params-file', str(CONFIG),
+                                '-r', f'__ns:={unique_namespace()}'], cwd=tmp_path, env=env,
+                               stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        assert wait_for(lambda: planner_processes(process.pid), 60.0, process)
+        (planner,) = planner_processes(process.pid)
+        # once it is up (imports done, waiting for requests)
+        assert wait_for(lambda: f'planner process {planner} ready' in (tmp_path / 'out')
+                        .read_text(), 60.0, process)
+        if stop == 'ctrl-c':
+            os.killpg(process.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
+            assert process.wait(timeout=20.0) == 0
+        else:
+            process.kill()
+            process.wait(timeout=10.0)
+        assert wait_for(lambda: not planner_processes(process.pid), 10.0), \
+            f'planner process {planner} left behind'
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        for pid in planner_processes(process.pid):
+            os.kill(pid, signal.SIGKILL)
+        out.seek(0)
+        text = out.read()
+        out.close()
+    assert 'Traceback' not in text, text
 
 
 def test_installed_executable_refuses_bad_parameters(monkeypatch, tmp_path):

@@ -178,10 +178,9 @@ class MotionPlanner:
                           goal: float, start_time: float, lower: bool,
                           beat: Optional[float] = None) -> Optional[Tuple[float, float]]:
         """
-        Return (duration, acceleration) of the motion at `acceleration`, or (if `lower`) at
-        the largest lower one that fits.
+        Return (duration, acceleration) at `acceleration`, or (if `lower`) the largest lower.
 
-        A lower acceleration fits when the exact peak jerk of its motion (closed form on the
+        An acceleration fits when the exact peak jerk of its motion (closed form on the
         trapezoidal reference) holds the limit (phases overlap on short moves). The tries
         need only the reference's breaks and accelerations (_step_jerk_peak): no motion is
         built. None if nothing fits, or if no motion at or below `acceleration` can be

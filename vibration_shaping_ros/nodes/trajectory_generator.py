@@ -7,11 +7,18 @@ Topics (names relative to the node's namespace):
                        the planned motion sampled at header.stamp (time_from_start 0)
   ~/planned_trajectory trajectory_msgs/JointTrajectory out (transient local, depth 1): the
                        whole motion after each plan, sampled at rate_hz, for a
-                       joint_trajectory_controller (plans that follow each other closely
-                       are spaced out: see PLANNED_SPACING; a goal that arrives during a
-                       build is planned first: see PLANNED_CHUNK)
+                       joint_trajectory_controller (built when no goal waits, or once it has
+                       been wanted for PLANNED_MAX_DEFER: plans in between are published
+                       together, as one)
   /diagnostics         diagnostic_msgs/DiagnosticArray out: ~1 Hz, and within
-                       DIAGNOSTICS_MIN_INTERVAL after goals
+                       DIAGNOSTICS_MIN_INTERVAL after goals and planner faults
+
+Two processes. This one (the node) only takes goals in, samples and publishes: the 1 kHz
+tick evaluates each joint's SampleTable (plain floats, core/sampler.py) and overwrites the
+values of a serialized message (nodes/trajectory_cdr.py). A planner process of its own
+(nodes/planner_process.py, no rclpy) plans the goals and builds ~/planned_trajectory; the two
+exchange small pickled messages over a socket pair, so planning never waits for the stream
+nor the stream for planning.
 
 Each joint has its own core ShapedMotion. A goal for a joint at rest is planned with the
 current parameters and starts when its plan is ready (with synchronize_joints, the joints of
@@ -21,13 +28,18 @@ cancelled) from the instant the new plan takes over; new parameters therefore ap
 joint's next goal from rest.
 
 Goals are coalesced: the goal callback only validates a goal (cheap) and stores it as the
-pending goal of its joints (the latest goal of a joint wins). A planner thread plans whatever
-is pending, one batch at a time, while the executor goes on streaming. A replan takes over at
-an instant a little ahead (`lookahead`, about twice the recent planning time): until then the
+pending goal of its joints (the latest goal of a joint wins); whatever is pending goes to the
+planner as one batch, the next batch once its reply is in. A replan takes over at an instant a
+little ahead (`lookahead`, about twice the recent round trip to the planner): until then the
 stream samples the previous motion, which the replanned one continues exactly. A plan that is
 ready too late (the stream already sampled its instant) is dropped and its goals are planned
-again with a longer look-ahead. The planner rests between batches (PLANNING_REST) so that a
-storm of goals cannot starve the stream of the interpreter.
+again with a longer look-ahead.
+
+The planner process may fail: if it exits, or leaves a request unanswered for PLANNER_TIMEOUT
+s, it is killed and restarted (nodes/planner_process.py, PlannerProcess). Meanwhile the stream
+goes on (it holds or finishes the motions it has), /diagnostics reports the fault, and goals
+are refused with the reason until the planner is back. Goals received while the planner
+starts up wait for it.
 
 Time: the motions are planned on a local axis, seconds since the clock reading at start-up
 (`time_origin_ns`; `stamp_time` converts a stamp), so that every instant is resolved to far
@@ -35,24 +47,21 @@ below a nanosecond. Published stamps are the clock's own readings.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import gc
 import math
 import sys
 import threading
 from time import monotonic
-import traceback
-from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
-from builtin_interfaces.msg import Duration, Time
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.time import Time as RosTime
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
-from vibration_shaping_ros.core.shaped_motion import synchronized
 from vibration_shaping_ros.nodes.parameters import (
     declare_generator_parameters,
     generator_config_from_node,
@@ -62,7 +71,19 @@ from vibration_shaping_ros.nodes.parameters import (
     ParameterError,
     ParameterGuard,
 )
-from vibration_shaping_ros.nodes.runtime import run_node, seconds_to_duration, stamp_to_ns
+from vibration_shaping_ros.nodes.planner_process import (
+    BuildReply,
+    BuildRequest,
+    PlannedMotion,
+    PlannerProcess,
+    PlanReply,
+    PlanRequest,
+    Ready,
+    Setup,
+    WorkItem,
+)
+from vibration_shaping_ros.nodes.runtime import run_node, stamp_to_ns
+from vibration_shaping_ros.nodes.trajectory_cdr import SetpointEncoder
 
 NODE_NAME = 'trajectory_generator'
 DIAGNOSTICS_PERIOD = 1.0  # s
@@ -71,22 +92,16 @@ REJECTION_LOG_THROTTLE = 1.0  # s
 GOAL_LOG_THROTTLE = 1.0  # s
 LOOKAHEAD_INITIAL = 0.02  # s
 LOOKAHEAD_MAX = 0.5  # s
-LOOKAHEAD_FACTOR = 2.0  # look-ahead / the last planning time
-LOOKAHEAD_DECAY = 0.9  # per plan, down to LOOKAHEAD_FACTOR x the planning time
-PLANNER_JOIN_TIMEOUT = 5.0  # s
-#: After planning for t seconds the planner thread rests PLANNING_REST * t (at most
-#: PLANNING_REST_MAX): both threads share one interpreter, the stream must keep its share.
-PLANNING_REST = 0.5
-PLANNING_REST_MAX = 0.1  # s
-#: A ~/planned_trajectory that took t seconds to build is followed by the next one no sooner
-#: than PLANNED_SPACING * t later (plans in between are published together, as one).
-PLANNED_SPACING = 3.0
-#: Points of ~/planned_trajectory built between two looks for a waiting goal: a goal that
-#: arrives during a build interrupts it (the plan is rebuilt after the goal, from the newer
-#: motions), unless the plan has been wanted for PLANNED_MAX_DEFER s already.
-PLANNED_CHUNK = 200
-PLANNED_MAX_DEFER = 0.5  # s
-_ZERO = 1e-12  # |velocity| below which the final planned point is exactly at rest
+LOOKAHEAD_FACTOR = 2.0  # look-ahead / the last round trip to the planner
+LOOKAHEAD_DECAY = 0.9  # per plan, down to LOOKAHEAD_FACTOR x the round trip
+#: A request the planner process leaves unanswered this long (s) is a hang: it is killed and
+#: restarted. Generous: profile auto plans a joint in up to about a second.
+PLANNER_TIMEOUT = 10.0
+#: The planner process's command line (None: planner_process.planner_command()).
+PLANNER_COMMAND: Optional[Sequence[str]] = None
+#: ~/planned_trajectory is built when no goal waits for the planner, or once it has been
+#: wanted for this long (s) during a stream of goals.
+PLANNED_MAX_DEFER = 0.5
 
 PLANNED_TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -124,22 +139,20 @@ def parse_goal(message: JointState, config: GeneratorConfig) -> Dict[str, float]
     return goal
 
 
-def evaluate_schedule(schedule: Sequence[object], times: np.ndarray) -> np.ndarray:
-    """Evaluate a joint's schedule at `times`, each motion from its valid_from on: (4, n)."""
-    times = np.asarray(times, dtype=float)
-    if len(schedule) == 1:
-        return schedule[0].evaluate(times)
-    which = np.searchsorted([motion.valid_from for motion in schedule[1:]], times,
-                            side='right')
-    values = np.empty((4, len(times)))
-    for index in np.unique(which):
-        chosen = which == index
-        values[:, chosen] = schedule[index].evaluate(times[chosen])
-    return values
+@dataclass(frozen=True)
+class _Batch:
+    """A PlanRequest in flight and the pending goals it took."""
+
+    serial: int
+    generation: int
+    pending: Dict[str, Tuple[float, int]]  # joint -> (position, goal serial)
+    count: int  # goals taken
+    start: float  # motion time the request was sent at (its `now`)
+    lookahead: float
 
 
 class TrajectoryGenerator(Node):
-    """Plans shaped motions to the goals it receives and streams their setpoints."""
+    """Plans shaped motions to the goals it receives (in a process of its own), streams them."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
@@ -151,31 +164,36 @@ class TrajectoryGenerator(Node):
             raise
         self._names: Tuple[str, ...] = tuple(names)
         self._generation = 0  # bumped on every accepted parameter change
+        self._lock = threading.Lock()  # shared by the executor and the planner's reader thread
+        self._stopping = False
+        # First the planner process: it starts up while the rest is set up.
+        self._planner = PlannerProcess(self._setup(), self._on_planner_message,
+                                       self._on_planner_fault, PLANNER_TIMEOUT, PLANNER_COMMAND)
         ParameterGuard(self, generator_parameter_names(names), generator_config_from_values,
                        self._apply_config)
 
-        # Shared by the executor (goals, ticks, diagnostics) and the planner thread.
-        self._lock = threading.Lock()
-        self._goal_ready = threading.Condition(self._lock)
+        self._clock = self.get_clock()
         # Motions live on a local time axis: seconds since this clock reading (integer ns).
         # Near zero a double resolves far below a nanosecond, where absolute clock seconds
         # (~1.8e9) are only 0.24 us apart: limit checks and samples stay exact to rounding.
-        self._time_origin_ns: int = self.get_clock().now().nanoseconds
+        self._time_origin_ns: int = self._clock.now().nanoseconds
         now = self._now()
         # Per joint, the motions by valid_from: the first is in effect, each later one takes
         # over at its valid_from (a replan waiting for its instant). The tick drops the past.
-        self._schedules: Dict[str, List[object]] = {
-            name: [self._config.planners[name].hold(position, now)]
+        self._schedules: Dict[str, List[PlannedMotion]] = {
+            name: [PlannedMotion.of(self._config.planners[name].hold(position, now), True)]
             for name, position in zip(self._names, self._config.initial_positions)}
+        self._ordered = [self._schedules[name] for name in self._names]  # the tick's order
         self._motion_generation = {name: self._generation for name in self._names}
         self._reported_stale = -1
         self._pending: Dict[str, Tuple[float, int]] = {}  # joint -> (position, goal serial)
-        self._pending_goals = 0  # valid goals received since the planner last took them
+        self._pending_goals = 0  # valid goals received and not sent to the planner yet
         self._goal_serial = 0
+        self._in_flight: Optional[_Batch] = None
+        self._request_serial = 0
+        self._ready_pid: Optional[int] = None  # the planner process that said Ready last
         self._last_sample = -math.inf  # the latest instant the stream sampled
         self._lookahead = LOOKAHEAD_INITIAL
-        self._stopping = False
-        self._stopped = threading.Event()  # set with _stopping: ends the planner's rests
 
         self._goals_accepted = 0  # planned (wholly or for the joints no later goal took)
         self._goals_superseded = 0  # valid, but every joint taken by a later goal first
@@ -184,18 +202,20 @@ class TrajectoryGenerator(Node):
         self._replans_failed = 0  # replans the core refused (their goals were tried again)
         self._last_rejection: Optional[str] = None
         self._last_goal_time: Optional[float] = None
+        self._planning_s = 0.0  # the planner's time for its last batch
+        self._round_trip_s = 0.0  # request sent -> reply committed, last batch
         self._planned_duration = 0.0
         self._planned_end = now
         self._diagnostics_due = False
         self._rejection_log_next = -math.inf  # monotonic instant of the next rejection log
         self._rejections_unlogged = 0
+        self._log_next: Dict[str, float] = {}  # kind -> monotonic instant of its next log
         self._planned_due = False  # a plan is not yet in ~/planned_trajectory
-        self._planned_next = -math.inf  # monotonic instant of the next ~/planned_trajectory
         self._planned_wanted: Optional[float] = None  # monotonic instant a plan became wanted
+        self._build_in_flight = False
 
+        self._encoder = SetpointEncoder(self._names)
         self._setpoint_pub = self.create_publisher(JointTrajectory, 'joint_trajectory', 10)
-        self._setpoint = JointTrajectory(joint_names=list(self._names), points=[
-            JointTrajectoryPoint(time_from_start=Duration())])  # refilled by every tick
         self._planned_pub = self.create_publisher(JointTrajectory, '~/planned_trajectory',
                                                   PLANNED_TRAJECTORY_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -204,22 +224,16 @@ class TrajectoryGenerator(Node):
         self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self._diagnostics_due_timer = self.create_timer(DIAGNOSTICS_MIN_INTERVAL,
                                                         self._publish_due_diagnostics)
-        self._planner = threading.Thread(target=self._planner_loop, daemon=True,
-                                         name=f'{NODE_NAME}_planner')
-        self._planner.start()
         self.get_logger().info(f'{len(self._names)} joint(s) {", ".join(self._names)}: '
-                               f'{self._config.describe()}')
+                               f'{self._config.describe()}; planner process {self._planner.pid}')
 
     def destroy_node(self) -> None:
-        """Stop the planner thread (after the plan in progress), then destroy the node."""
+        """Stop the planner process (it exits once its socket closes), then destroy the node."""
         planner = getattr(self, '_planner', None)
         if planner is not None:
-            with self._goal_ready:
+            with self._lock:
                 self._stopping = True
-                self._goal_ready.notify_all()
-            self._stopped.set()
-            if planner is not threading.current_thread():
-                planner.join(timeout=PLANNER_JOIN_TIMEOUT)
+            planner.close()
         super().destroy_node()
 
     # ---- time and state ---------------------------------------------------------------------
@@ -238,7 +252,7 @@ class TrajectoryGenerator(Node):
         return self.time_of(stamp_to_ns(stamp))
 
     def _now(self) -> float:
-        return self.time_of(self.get_clock().now().nanoseconds)
+        return self.time_of(self._clock.now().nanoseconds)
 
     @property
     def config(self) -> GeneratorConfig:
@@ -246,25 +260,40 @@ class TrajectoryGenerator(Node):
         return self._config
 
     @property
+    def planner(self) -> PlannerProcess:
+        """Return the planner process (state, pid, restarts, last_fault)."""
+        return self._planner
+
+    @property
     def motions(self) -> Dict[str, object]:
         """
         Return the latest core motion of each joint (a new mapping).
 
         A replanned motion takes over from the previous one at its valid_from, which may
-        still be a few milliseconds ahead.
+        still be a few milliseconds ahead. (Decoded from what the planner sent: for tests and
+        tools, not for the stream.)
         """
         with self._lock:
-            return {name: schedule[-1] for name, schedule in self._schedules.items()}
+            latest = {name: schedule[-1] for name, schedule in self._schedules.items()}
+        return {name: motion.motion for name, motion in latest.items()}
 
     def _moving(self, now: float) -> List[str]:
-        motions = self.motions
-        return [name for name in self._names if now < motions[name].end_time]
+        with self._lock:
+            return [name for name in self._names if now < self._schedules[name][-1].end_time]
+
+    def _setup(self) -> Setup:
+        config = self._config
+        return Setup(self._generation, self._names, dict(config.planners), config.rate_hz,
+                     config.synchronize_joints)
 
     # ---- parameters -------------------------------------------------------------------------
 
     def _apply_config(self, config: GeneratorConfig) -> None:
-        self._config = config
-        self._generation += 1
+        with self._lock:
+            self._config = config
+            self._generation += 1
+            setup = self._setup()
+        self._planner.configure(setup)  # before any request of the new generation
         moving = self._moving(self._now())
         text = config.describe()
         if moving:
@@ -282,295 +311,262 @@ class TrajectoryGenerator(Node):
         except GoalRejected as error:
             self._reject(str(error))
             return
-        with self._goal_ready:
-            self._goal_serial += 1
-            self._pending.update((name, (position, self._goal_serial))
-                                 for name, position in goal.items())
-            self._pending_goals += 1
-            self._goal_ready.notify()
-
-    def _planner_loop(self) -> None:
-        """Plan the pending goals, one batch at a time, until the node is destroyed."""
-        while True:
-            with self._goal_ready:
-                while True:
-                    if self._stopping:
-                        return
-                    wait = self._planned_next - monotonic() if self._planned_due else None
-                    if (wait is not None and wait <= 0.0) or self._pending:
-                        break
-                    self._goal_ready.wait(wait)
-                if (wait is not None and wait <= 0.0
-                        and (not self._pending or self._planned_overdue())):
-                    pending, count = None, 0  # the planned trajectory (goals first, unless late)
-                else:
-                    pending, self._pending = self._pending, {}
-                    count, self._pending_goals = self._pending_goals, 0
-            if pending is None:
-                self._publish_planned(self.get_clock().now())
-                continue
-            began = monotonic()
-            try:
-                planned = self._plan_pending(pending, count)
-                planning = monotonic() - began
-                if planned is not None:
-                    self._publish_planned(*planned)  # stamped at the instant of the plan
-            except Exception:  # a bug must not end the planning of later goals
-                planning = monotonic() - began
-                self._reject('internal error while planning', count)
-                self.get_logger().error(f'planning failed:\n{traceback.format_exc()}')
-            # (the rest follows the planning time: building ~/planned_trajectory yields to goals)
-            self._stopped.wait(min(PLANNING_REST_MAX, PLANNING_REST * planning))
-
-    def _planned_overdue(self) -> bool:
-        """Whether the wanted ~/planned_trajectory waited PLANNED_MAX_DEFER (lock held)."""
-        return (self._planned_wanted is not None
-                and monotonic() - self._planned_wanted >= PLANNED_MAX_DEFER)
-
-    def _planned_interrupted(self) -> bool:
-        """Whether a waiting goal should interrupt the ~/planned_trajectory being built."""
         with self._lock:
-            return bool(self._pending) and not self._planned_overdue()
+            if self._planner.state == 'restarting':
+                refusal = (f'planner process restarting after a fault '
+                           f'({self._planner.last_fault}): goal not planned')
+            else:
+                refusal = None
+                self._goal_serial += 1
+                self._pending.update((name, (position, self._goal_serial))
+                                     for name, position in goal.items())
+                self._pending_goals += 1
+                self._dispatch()
+        if refusal is not None:
+            self._reject(refusal)
 
-    def _publish_planned(self, stamp: RosTime,
-                         schedules: Optional[Mapping[str, List[object]]] = None) -> None:
-        """Build ~/planned_trajectory from `stamp` on and publish it (planner thread)."""
-        began = monotonic()
-        with self._lock:
-            self._planned_due = False
-            if self._planned_wanted is None:
-                self._planned_wanted = began
-        message = self.planned_trajectory(stamp, schedules, self._planned_interrupted)
-        if message is None:  # a goal is waiting: plan it first, then this again
-            with self._lock:
-                self._planned_due = True
+    def _dispatch(self, stamp_ns: Optional[int] = None) -> None:
+        """
+        Send the pending goals as one batch, or a ~/planned_trajectory build (lock held).
+
+        One batch at a time; a build when no goal waits (or once it waited PLANNED_MAX_DEFER),
+        one at a time, stamped `stamp_ns` (the commit just made) or else now.
+        """
+        planner = self._planner
+        if self._stopping or not planner.ready:
             return
-        with self._lock:
-            publish = not self._stopping and self.context.ok()
-        if publish:
-            self._planned_pub.publish(message)
-        ended = monotonic()
-        with self._lock:
-            self._planned_next = ended + PLANNED_SPACING * (ended - began)
-            self._planned_wanted = None
+        if self._in_flight is None and self._pending:
+            now = self._now()
+            pending, self._pending = self._pending, {}
+            count, self._pending_goals = self._pending_goals, 0
+            self._request_serial += 1
+            items = tuple(WorkItem(name, self._schedules[name][-1].ref, position)
+                          for name, (position, _) in pending.items())
+            request = PlanRequest(self._request_serial, self._generation, now,
+                                  now + self._lookahead, items)
+            if planner.send(request):
+                self._in_flight = _Batch(request.serial, request.generation, pending, count,
+                                         now, self._lookahead)
+            else:  # the planner just failed: its fault handler refuses these goals
+                self._pending, self._pending_goals = pending, count
+            return
+        overdue = (self._planned_wanted is not None
+                   and monotonic() - self._planned_wanted >= PLANNED_MAX_DEFER)
+        if (self._planned_due and not self._build_in_flight
+                and ((self._in_flight is None and not self._pending) or overdue)):
+            if stamp_ns is None:
+                stamp_ns = self._clock.now().nanoseconds
+            self._request_serial += 1
+            request = BuildRequest(self._request_serial, stamp_ns, self.time_of(stamp_ns),
+                                   {name: tuple(motion.ref for motion in schedule)
+                                    for name, schedule in self._schedules.items()})
+            if planner.send(request):
+                self._planned_due = False
+                self._build_in_flight = True
 
-    def _plan_pending(self, pending: Mapping[str, Tuple[float, int]], count: int
-                      ) -> Optional[Tuple[RosTime, Dict[str, List[object]]]]:
-        """
-        Plan the pending goal of each joint in `pending`; commit the motions if in time.
+    def _on_planner_message(self, message: object) -> None:
+        """Reader thread of the planner process: a reply."""
+        if isinstance(message, PlanReply):
+            self._on_plan_reply(message)
+        elif isinstance(message, BuildReply):
+            self._on_build_reply(message)
+        elif isinstance(message, Ready):
+            with self._lock:
+                self._diagnostics_due = True
+                self._dispatch()
+                first = self._ready_pid != message.pid
+                self._ready_pid = message.pid
+            if first:  # (not on parameter changes)
+                again = ': goals are accepted again' if self._planner.restarts else ''
+                self.get_logger().info(f'planner process {message.pid} ready{again}')
 
-        Return (stamp, schedules) when ~/planned_trajectory is to be published now, else None.
-        """
-        goal = {name: position for name, (position, _) in pending.items()}
-        serials = {serial for _, serial in pending.values()}  # the goals these come from
-        config = self._config
-        start = self._now()
+    def _on_planner_fault(self, reason: str) -> None:
+        """Reader thread: the planner process died or hung (it is being restarted)."""
         with self._lock:
-            bases = {name: self._schedules[name][-1] for name in goal}
-            lookahead = self._lookahead
-        try:
-            motions, fresh, failed = self._plan(goal, bases, start, start + lookahead, config)
-        except GoalRejected as error:
-            self._reject(str(error), len(serials), superseded=count - len(serials))
-            return None
-        for motion in motions.values():
-            motion.sampler  # built here, off the stream's thread (a delayed copy shifts it)
-        for name, reason in failed.items():
-            self.get_logger().warning(f'{name}: replan to {goal[name]:.6g} failed ({reason}); '
-                                      'trying again', throttle_duration_sec=GOAL_LOG_THROTTLE)
+            batch, self._in_flight = self._in_flight, None
+            count = (batch.count if batch is not None else 0) + self._pending_goals
+            self._pending, self._pending_goals = {}, 0
+            if self._build_in_flight:
+                self._build_in_flight = False
+                self._planned_due = True
+            line = self._count_rejection(f'planner process failed ({reason}): goal not '
+                                         'planned', count) if count else None
+            self._diagnostics_due = True
+        self.get_logger().error(f'{reason}; the stream holds or finishes the current motions, '
+                                'goals are refused until the planner process is back')
+        if line:
+            self.get_logger().warning(line)
+
+    def _on_plan_reply(self, reply: PlanReply) -> None:
+        """Commit the motions of a batch if they are in time (reader thread)."""
+        logs: List[Tuple[str, str]] = []
+        with self._lock:
+            batch, self._in_flight = self._in_flight, None
+            if batch is None or batch.serial != reply.serial or self._stopping:
+                return
+            pending, count = batch.pending, batch.count
+            goal = {name: position for name, (position, _) in pending.items()}
+            serials = {serial for _, serial in pending.values()}  # the goals these come from
+            stamp_ns = self._clock.now().nanoseconds
+            ready = self.time_of(stamp_ns)
+            elapsed = max(0.0, ready - batch.start)
+            self._planning_s, self._round_trip_s = reply.seconds, elapsed
+            if reply.error is not None or reply.rejected is not None:
+                if reply.error is not None:
+                    logs.append(('error', f'planning failed:\n{reply.error}'))
+                    line = self._count_rejection('internal error while planning', count)
+                else:
+                    line = self._count_rejection(reply.rejected, len(serials),
+                                                 superseded=count - len(serials))
+                if line:
+                    logs.append(('warning', line))
+                self._dispatch()
+            else:
+                logs += self._commit(reply, batch, goal, serials, ready, elapsed, stamp_ns)
+        self._log(logs)
+
+    def _log(self, lines: List[Tuple[str, str]]) -> None:
+        """
+        Log (kind, text) lines; kinds 'goal' and 'replan' at most once per GOAL_LOG_THROTTLE.
+
+        Throttled by hand: a line through rclpy's logger costs about half a millisecond of this
+        process, throttled or not.
+        """
+        logger = self.get_logger()
+        for kind, text in lines:
+            if kind in ('goal', 'replan'):
+                now = monotonic()
+                if now < self._log_next.get(kind, -math.inf):
+                    continue
+                self._log_next[kind] = now + GOAL_LOG_THROTTLE
+            if kind == 'error':
+                logger.error(text)
+            elif kind in ('warning', 'replan'):
+                logger.warning(text)
+            else:
+                logger.info(text)
+
+    def _commit(self, reply: PlanReply, batch: _Batch, goal: Dict[str, float], serials: set,
+                ready: float, elapsed: float, stamp_ns: int) -> List[Tuple[str, str]]:
+        """Put the motions of `reply` in the schedules, or retry the batch (lock held)."""
+        pending, count, motions = batch.pending, batch.count, reply.motions
+        logs = [('replan', f'{name}: replan to {goal[name]:.6g} failed ({reason}); '
+                           'trying again') for name, reason in reply.failed.items()]
         # The `count` goals taken: those of which a joint is planned now are accepted; those
         # all of whose joints failed to replan stay pending; the others were superseded.
         planned = {serial for name, (_, serial) in pending.items() if name in motions}
-        with self._lock:
-            stamp = self.get_clock().now()
-            ready = self.time_of(stamp.nanoseconds)
-            elapsed = max(0.0, ready - start)
-            late = any(name not in fresh and motion.valid_from <= self._last_sample
-                       for name, motion in motions.items())
-            retry = pending if late else {name: pending[name] for name in failed}
-            for name, item in retry.items():
-                self._pending.setdefault(name, item)  # a newer goal for the joint wins
-            if late:
-                # Too late: the stream has sampled the previous motion past the instant a
-                # replan takes over. Plan again (unless newer goals came) with more margin.
-                self._plans_late += 1
-                self._lookahead = min(LOOKAHEAD_MAX, max(2.0 * lookahead,
-                                                         LOOKAHEAD_FACTOR * elapsed))
-                self._pending_goals += count
-                return None
-            self._replans_failed += len(failed)
-            self._pending_goals += len(serials - planned)
-            self._goals_superseded += count - len(serials)
-            if not motions:
-                return None
-            self._lookahead = min(LOOKAHEAD_MAX, max(2.0 / config.rate_hz,
-                                                     LOOKAHEAD_DECAY * lookahead,
+        late = any(not motion.from_rest and motion.valid_from <= self._last_sample
+                   for motion in motions.values())
+        retry = pending if late else {name: pending[name] for name in reply.failed}
+        for name, item in retry.items():
+            self._pending.setdefault(name, item)  # a newer goal for the joint wins
+        if late:
+            # Too late: the stream has sampled the previous motion past the instant a replan
+            # takes over. Plan again (unless newer goals came) with more margin.
+            self._plans_late += 1
+            self._lookahead = min(LOOKAHEAD_MAX, max(2.0 * batch.lookahead,
                                                      LOOKAHEAD_FACTOR * elapsed))
-            for name, motion in motions.items():
-                schedule = self._schedules[name]
-                if name in fresh:
-                    # At rest, it starts when its plan is ready: no part of it is skipped.
-                    schedule[:] = [motion.delayed(elapsed)]
-                else:
-                    # valid_from >= the base's (the core replans no earlier): replace the
-                    # base if it has not taken over yet, else follow it.
-                    while len(schedule) > 1 and schedule[-1].valid_from >= motion.valid_from:
-                        schedule.pop()
-                    schedule.append(motion)
-            self._goals_accepted += len(planned)
-            self._last_rejection = None
-            self._last_goal_time = ready  # the instant the new motions are in place
-            self._planned_end = max(schedule[-1].end_time
-                                    for schedule in self._schedules.values())
-            self._planned_duration = max(0.0, self._planned_end - ready)
-            schedules = {name: list(schedule) for name, schedule in self._schedules.items()}
-            self._diagnostics_due = True
-        self.get_logger().info(
-            'goal ' + ', '.join(f'{name}={goal[name]:.6g}' for name in motions)
-            + f': {self._planned_duration:.3f} s'
-            + (f' ({count - len(serials)} goal(s) superseded)' if count > len(serials) else ''),
-            throttle_duration_sec=GOAL_LOG_THROTTLE)
-        if monotonic() >= self._planned_next:
-            return stamp, schedules
-        with self._lock:
-            self._planned_due = True  # from the then current instant, when its turn comes
-            if self._planned_wanted is None:
-                self._planned_wanted = monotonic()
-        return None
-
-    def _plan(self, goal: Mapping[str, float], bases: Mapping[str, object], now: float,
-              replan_at: float, config: GeneratorConfig
-              ) -> Tuple[Dict[str, object], List[str], Dict[str, str]]:
-        """
-        Plan the joints of `goal`: new motions, joints planned from rest, failed replans.
-
-        A joint at rest at `now` is planned from rest at `now` (the caller delays it to the
-        instant its plan is ready; with synchronize_joints, the joints planned from rest end
-        together); a moving one is replanned from `replan_at`. A failed plan
-        from rest rejects the goal (GoalRejected); a failed replan (joint -> why) is left to a
-        later batch: in exact arithmetic the core always finds one, at the latest from rest,
-        but far from t = 0 its limit checks can fail by rounding. The caller commits the
-        motions only if every joint at rest planned.
-        """
-        motions = {}
-        fresh = []
-        stale = []
-        failed = {}
-        for name, position in goal.items():
-            motion = bases[name]
-            if now >= motion.end_time:
-                try:
-                    motions[name] = config.planners[name].plan(motion.goal, position, now)
-                except (ValueError, RuntimeError) as error:
-                    raise GoalRejected(f'{name}: cannot plan to {position:.6g}: '
-                                       f'{error}') from None
-                fresh.append(name)
-                continue
-            try:
-                motions[name] = motion.replanned(replan_at, position)
-            except (ValueError, RuntimeError) as error:
-                failed[name] = str(error)
-                continue
-            if self._motion_generation[name] != self._generation:
-                stale.append(name)
-        if config.synchronize_joints and len(fresh) > 1:
-            # from rest together: they all end with the slowest (and start together later)
-            motions.update(zip(fresh, synchronized([motions[name] for name in fresh])))
-        self._motion_generation.update({name: self._generation for name in fresh})
+            self._pending_goals += count
+            self._dispatch()
+            return logs
+        self._replans_failed += len(reply.failed)
+        self._pending_goals += len(serials - planned)
+        self._goals_superseded += count - len(serials)
+        if not motions:
+            self._dispatch()
+            return logs
+        self._lookahead = min(LOOKAHEAD_MAX, max(2.0 / self._config.rate_hz,
+                                                 LOOKAHEAD_DECAY * batch.lookahead,
+                                                 LOOKAHEAD_FACTOR * elapsed))
+        stale = [name for name, motion in motions.items()
+                 if not motion.from_rest and self._motion_generation[name] != self._generation]
+        for name, motion in motions.items():
+            schedule = self._schedules[name]  # (in place: the tick holds these lists)
+            if motion.from_rest:
+                # At rest, it starts when its plan is ready: no part of it is skipped.
+                schedule[:] = [motion.delayed(elapsed)]
+                self._motion_generation[name] = batch.generation
+            else:
+                # valid_from >= the base's (the core replans no earlier): replace the base if
+                # it has not taken over yet, else follow it.
+                while len(schedule) > 1 and schedule[-1].valid_from >= motion.valid_from:
+                    schedule.pop()
+                schedule.append(motion)
+        self._goals_accepted += len(planned)
+        self._last_rejection = None
+        self._last_goal_time = ready  # the instant the new motions are in place
+        self._planned_end = max(schedule[-1].end_time for schedule in self._ordered)
+        self._planned_duration = max(0.0, self._planned_end - ready)
+        self._diagnostics_due = True
+        self._planned_due = True
+        if self._planned_wanted is None:
+            self._planned_wanted = monotonic()
+        self._dispatch(stamp_ns)
         if stale and self._reported_stale != self._generation:
             self._reported_stale = self._generation
-            self.get_logger().info(f'{", ".join(stale)} replanned while moving: the new '
-                                   'parameters apply to the next goal from rest')
-        return motions, fresh, failed
+            logs.append(('info', f'{", ".join(stale)} replanned while moving: the new '
+                                 'parameters apply to the next goal from rest'))
+        logs.append(('goal', 'goal ' + ', '.join(f'{name}={goal[name]:.6g}' for name in motions)
+                     + f': {self._planned_duration:.3f} s'
+                     + (f' ({count - len(serials)} goal(s) superseded)'
+                        if count > len(serials) else '')))
+        return logs
+
+    def _on_build_reply(self, reply: BuildReply) -> None:
+        """Publish the ~/planned_trajectory the planner built (reader thread)."""
+        with self._lock:
+            self._build_in_flight = False
+            publish = reply.data is not None and not self._stopping
+            if publish:
+                self._planned_wanted = None if not self._planned_due else monotonic()
+        if reply.error is not None:
+            self.get_logger().error(f'building ~/planned_trajectory failed:\n{reply.error}')
+        if publish and self.context.ok():
+            self._planned_pub.publish(reply.data)
+        with self._lock:
+            self._dispatch()
+
+    def _count_rejection(self, reason: str, goals: int = 1, superseded: int = 0
+                         ) -> Optional[str]:
+        """Count rejected goals (lock held); return the line to log now, if any."""
+        self._goals_rejected += goals
+        self._goals_superseded += superseded
+        self._last_rejection = reason
+        self._diagnostics_due = True
+        # Throttled by hand: rclpy's throttled logging costs more than the check itself.
+        now = monotonic()
+        if now < self._rejection_log_next:
+            self._rejections_unlogged += goals
+            return None
+        self._rejection_log_next = now + REJECTION_LOG_THROTTLE
+        unlogged, self._rejections_unlogged = self._rejections_unlogged, 0
+        more = f' ({unlogged} more rejected since the last message)' if unlogged else ''
+        return f'goal rejected: {reason}{more}'
 
     def _reject(self, reason: str, goals: int = 1, superseded: int = 0) -> None:
         with self._lock:
-            self._goals_rejected += goals
-            self._goals_superseded += superseded
-            self._last_rejection = reason
-            self._diagnostics_due = True
-            # Throttled by hand: rclpy's throttled logging costs more than the check itself.
-            now = monotonic()
-            log = now >= self._rejection_log_next
-            if log:
-                self._rejection_log_next = now + REJECTION_LOG_THROTTLE
-                unlogged, self._rejections_unlogged = self._rejections_unlogged, 0
-            else:
-                self._rejections_unlogged += goals
-        if log:
-            more = f' ({unlogged} more rejected since the last message)' if unlogged else ''
-            self.get_logger().warning(f'goal rejected: {reason}{more}')
+            line = self._count_rejection(reason, goals, superseded)
+        if line:
+            self.get_logger().warning(line)
 
     # ---- output -----------------------------------------------------------------------------
 
     def _on_tick(self) -> None:
-        stamp = self.get_clock().now()
-        time = self.time_of(stamp.nanoseconds)
+        nanoseconds = self._clock.now().nanoseconds
+        time = (nanoseconds - self._time_origin_ns) * 1e-9
         states = []
         with self._lock:
-            self._last_sample = max(self._last_sample, time)
-            for name in self._names:
-                schedule = self._schedules[name]
+            if time > self._last_sample:
+                self._last_sample = time
+            for schedule in self._ordered:
                 while len(schedule) > 1 and schedule[1].valid_from <= time:
                     del schedule[0]  # taken over for good: the first one is in effect
-                states.append(schedule[0].state_at(time))
+                states.append(schedule[0].table.state(time))
         positions, velocities, accelerations, _ = zip(*states)
-        # One message, reused (publish serialises it at once): this runs rate_hz times a second.
-        message = self._setpoint
-        message.header.stamp = stamp.to_msg()
-        point = message.points[0]
-        point.positions = positions
-        point.velocities = velocities
-        point.accelerations = accelerations
-        self._setpoint_pub.publish(message)
-
-    def planned_trajectory(self, stamp: RosTime, motions: Optional[Mapping[str, object]] = None,
-                           interrupt: Optional[Callable[[], bool]] = None
-                           ) -> Optional[JointTrajectory]:
-        """
-        Sample every joint's motion from `stamp` until all rest, at rate_hz.
-
-        If `interrupt` is given and returns True before the build or between two chunks of
-        PLANNED_CHUNK points, the build stops and None is returned.
-
-        `motions` maps each joint to a motion or to a schedule (motions by valid_from, each
-        taking over at its valid_from); by default the node's current schedules. The first
-        point is one period after `stamp` (header.stamp), the last one the first sample at or
-        after the end of the motion, at rest: time_from_start strictly increases and the
-        final velocity is zero, as a joint_trajectory_controller requires.
-        """
-        if interrupt is not None and interrupt():
-            return None
-        if motions is None:
-            with self._lock:
-                motions = {name: list(schedule) for name, schedule in self._schedules.items()}
-        schedules = {name: entry if isinstance(entry, (list, tuple)) else [entry]
-                     for name, entry in motions.items()}
-        start = self.time_of(stamp.nanoseconds)
-        period = 1.0 / self._config.rate_hz
-        end = max(schedule[-1].end_time for schedule in schedules.values())
-        count = max(1, math.ceil((end - start) / period - 1e-9))
-        offsets = period * np.arange(1, count + 1)
-        states = [evaluate_schedule(schedules[name], start + offsets) for name in self._names]
-        message = JointTrajectory()
-        message.header.stamp = stamp.to_msg()
-        message.joint_names = list(self._names)
-        positions = np.array([s[0] for s in states]).T
-        velocities = np.array([s[1] for s in states]).T
-        accelerations = np.array([s[2] for s in states]).T
-        velocities[-1][np.abs(velocities[-1]) < _ZERO] = 0.0
-        accelerations[-1][np.abs(accelerations[-1]) < _ZERO] = 0.0
-        points = []
-        for first in range(0, count, PLANNED_CHUNK):
-            if first and interrupt is not None and interrupt():
-                return None
-            points += [JointTrajectoryPoint(
-                positions=positions[k].tolist(), velocities=velocities[k].tolist(),
-                accelerations=accelerations[k].tolist(),
-                time_from_start=seconds_to_duration(offsets[k]))
-                for k in range(first, min(count, first + PLANNED_CHUNK))]
-        message.points = points
-        return message
+        # Serialized bytes from a template (no message object to convert): this runs rate_hz
+        # times a second.
+        self._setpoint_pub.publish(self._encoder.encode(nanoseconds, positions, velocities,
+                                                        accelerations))
 
     def _publish_due_diagnostics(self) -> None:
         if self._diagnostics_due:
@@ -579,6 +575,7 @@ class TrajectoryGenerator(Node):
     def _publish_diagnostics(self) -> None:
         now = self._now()
         moving = self._moving(now)
+        planner = self._planner
         with self._lock:
             self._diagnostics_due = False
             counts = (self._goals_accepted, self._goals_superseded, self._goals_rejected,
@@ -586,15 +583,19 @@ class TrajectoryGenerator(Node):
             rejection = self._last_rejection
             planned_duration, planned_end = self._planned_duration, self._planned_end
             lookahead = self._lookahead
+            planning, round_trip = self._planning_s, self._round_trip_s
+        state = planner.state
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: motion'
         status.hardware_id = self.get_fully_qualified_name()
+        status.message = 'moving' if moving else 'idle'
+        status.level = DiagnosticStatus.OK
         if rejection is not None:
             status.level = DiagnosticStatus.WARN
-            status.message = ('moving' if moving else 'idle') + '; last goal rejected'
-        else:
-            status.level = DiagnosticStatus.OK
-            status.message = 'moving' if moving else 'idle'
+            status.message += '; last goal rejected'
+        if state == 'restarting':
+            status.level = DiagnosticStatus.ERROR
+            status.message += '; planner process restarting after a fault, goals refused'
         config = self._config
         values = [
             ('state', 'moving' if moving else 'idle'),
@@ -612,12 +613,18 @@ class TrajectoryGenerator(Node):
             ('lookahead_s', f'{lookahead:.6f}'),
             ('last_goal_rejected', 'true' if rejection is not None else 'false'),
             ('last_rejection_reason', rejection or ''),
+            ('planner_state', state),
+            ('planner_pid', str(planner.pid or '')),
+            ('planner_restarts', str(planner.restarts)),
+            ('planner_last_fault', planner.last_fault or ''),
+            ('planning_s', f'{planning:.6f}'),
+            ('planner_round_trip_s', f'{round_trip:.6f}'),
         ]
-        values += [(f'planner.{name}', planner.describe())
-                   for name, planner in config.planners.items()]
+        values += [(f'planner.{name}', joint_planner.describe())
+                   for name, joint_planner in config.planners.items()]
         status.values = [KeyValue(key=key, value=value) for key, value in values]
         message = DiagnosticArray()
-        message.header.stamp = self.get_clock().now().to_msg()
+        message.header.stamp = self._clock.now().to_msg()
         message.status = [status]
         self._diagnostics_pub.publish(message)
 
@@ -633,8 +640,8 @@ def _started_generator() -> TrajectoryGenerator:
 
 def main(args: Optional[Sequence[str]] = None) -> int:
     """Entry point of the trajectory_generator executable; returns the exit status."""
-    # Goals are planned on a thread of their own: hand the interpreter back to the setpoint
-    # timer often (the default switch interval, 5 ms, would delay ticks).
+    # The planner's replies are read on a thread of their own: hand the interpreter back to
+    # the setpoint timer often (the default switch interval, 5 ms, would delay ticks).
     sys.setswitchinterval(2e-4)
     return run_node(_started_generator, NODE_NAME, args)
 

@@ -1,0 +1,425 @@
+"""
+Tests of the trajectory_generator's planner process and of its serialized messages.
+
+nodes/planner_process.py and nodes/trajectory_cdr.py.
+
+PlanningService is the planner's work without the process: its plans are compared with the
+core's own (the same calls), its ~/planned_trajectory with the motions evaluated directly.
+PlannerProcess is tested with real child processes: killed (SIGKILL), hung (SIGSTOP), closed.
+The serialized messages are checked by deserializing them with rclpy.
+"""
+import os
+from pathlib import Path
+import pickle
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from vibration_shaping_ros.core.limits import JointLimits, Mode
+from vibration_shaping_ros.core.methods import MotionPlanner
+from vibration_shaping_ros.core.shaped_motion import synchronized
+from vibration_shaping_ros.nodes import planner_process
+from vibration_shaping_ros.nodes.planner_process import (
+    BuildReply,
+    BuildRequest,
+    decode,
+    PlannedMotion,
+    PlannerProcess,
+    PlanningService,
+    PlanReply,
+    PlanRequest,
+    Ready,
+    Setup,
+    WorkItem,
+)
+from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory, SetpointEncoder
+
+NAMES = ('a', 'b', 'c')
+LIMITS = {'a': JointLimits(1.5, 8.0, 150.0, -2.0, 2.0), 'b': JointLimits(1.0, 4.0, 40.0),
+          'c': JointLimits(3.0, 12.0, 200.0)}
+MODES = {'a': (Mode(5.0, 0.05), Mode(17.0, 0.02)), 'b': (Mode(2.5, 0.02),),
+         'c': (Mode(12.0, 0.05), Mode(31.0, 0.08))}
+RATE_HZ = 500.0
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def planners(method='damped_jerk+zv'):
+    return {name: MotionPlanner.from_method(method, LIMITS[name], MODES[name])
+            for name in NAMES}
+
+
+def holds(plans, time=-1.0):
+    return {name: PlannedMotion.of(planner.hold(0.1, time), True)
+            for name, planner in plans.items()}
+
+
+def service(synchronize=False, method='damped_jerk+zv'):
+    plans = planners(method)
+    worker = PlanningService()
+    assert worker.handle(Setup(3, NAMES, plans, RATE_HZ, synchronize)).generation == 3
+    return worker, plans
+
+
+def request(serial, bases, goals, now, replan_at=None, generation=3):
+    items = tuple(WorkItem(name, bases[name].ref, goal) for name, goal in goals.items())
+    return PlanRequest(serial, generation, now, now + 0.02 if replan_at is None else replan_at,
+                       items)
+
+
+def same_motion(a, b):
+    return (np.array_equal(a.reference.breaks, b.reference.breaks)
+            and np.array_equal(a.reference.coefficients, b.reference.coefficients)
+            and a.smoothing == b.smoothing and a.shaper == b.shaper
+            and a.valid_from == b.valid_from and a.start_time == b.start_time)
+
+
+# ---- PlanningService ---------------------------------------------------------------------
+
+
+def test_plans_from_rest_and_replans_are_the_cores():
+    worker, plans = service()
+    bases = holds(plans)
+    reply = worker.handle(request(1, bases, {'a': 1.2, 'c': -0.7}, now=1.0))
+    assert isinstance(reply, PlanReply) and reply.error is None and reply.rejected is None
+    assert set(reply.motions) == {'a', 'c'} and not reply.failed
+    for name, goal in (('a', 1.2), ('c', -0.7)):
+        planned = reply.motions[name]
+        assert planned.from_rest
+        assert same_motion(planned.motion, plans[name].plan(0.1, goal, 1.0))
+        assert (planned.start_time, planned.end_time, planned.goal) == (
+            planned.motion.start_time, planned.motion.end_time, goal)
+    # a moving joint is replanned from replan_at, from the motion it was sent with (delayed)
+    moving = reply.motions['a'].delayed(0.004)
+    again = worker.handle(request(2, {'a': moving}, {'a': -0.3}, now=1.3, replan_at=1.33))
+    planned = again.motions['a']
+    assert not planned.from_rest and planned.valid_from >= 1.33
+    expected = plans['a'].plan(0.1, 1.2, 1.0).delayed(0.004).replanned(1.33, -0.3)
+    assert same_motion(planned.motion, expected)
+
+
+def test_the_table_sent_samples_the_motion():
+    worker, plans = service()
+    reply = worker.handle(request(1, holds(plans), {'b': 0.9}, now=0.5))
+    planned = pickle.loads(pickle.dumps(reply.motions['b'].delayed(0.01)))
+    motion = planned.motion
+    times = np.linspace(motion.start_time - 0.1, motion.end_time + 0.1, 513) + 1.3e-5
+    expected = motion.evaluate(times)
+    sampled = np.array([planned.table.state(t) for t in times]).T
+    np.testing.assert_allclose(sampled, expected, rtol=0, atol=1e-9)
+
+
+def test_synchronized_batch_from_rest_ends_together():
+    worker, plans = service(synchronize=True)
+    reply = worker.handle(request(1, holds(plans), {'a': 1.0, 'b': -0.4, 'c': 0.3}, now=0.0))
+    ends = [reply.motions[name].end_time for name in NAMES]
+    assert max(ends) - min(ends) < 1e-9
+    expected = synchronized([plans[n].plan(0.1, g, 0.0) for n, g in
+                             zip(NAMES, (1.0, -0.4, 0.3))])
+    for name, motion in zip(NAMES, expected):
+        assert same_motion(reply.motions[name].motion, motion)
+
+
+def test_failed_replans_and_rejected_batches(monkeypatch):
+    from vibration_shaping_ros.core.shaped_motion import ShapedMotion
+
+    worker, plans = service()
+    first = worker.handle(request(1, holds(plans), {'a': 1.5, 'b': 0.8}, now=0.0))
+
+    def refusing(motion, time, goal):
+        raise RuntimeError('no replan holds the limits')
+
+    monkeypatch.setattr(ShapedMotion, 'replanned', refusing)
+    moving = {name: first.motions[name] for name in ('a', 'b')}
+    reply = worker.handle(request(2, moving, {'a': 0.0, 'b': 0.0}, now=0.2))
+    assert reply.failed == {'a': 'no replan holds the limits',
+                            'b': 'no replan holds the limits'}
+    assert not reply.motions and reply.rejected is None
+    # a joint that cannot be planned from rest rejects the whole batch, with the reason
+    monkeypatch.setattr(MotionPlanner, 'plan', lambda *args: (_ for _ in ()).throw(
+        RuntimeError('no motion holds the jerk limit')))
+    reply = worker.handle(request(3, holds(plans), {'c': 0.5}, now=5.0))
+    assert reply.rejected == 'c: cannot plan to 0.5: no motion holds the jerk limit'
+    assert not reply.motions
+
+
+def test_internal_errors_are_replies_not_crashes():
+    worker, plans = service()
+    reply = worker.handle(request(1, holds(plans), {'a': 0.5}, now=0.0, generation=4))
+    assert reply.error is not None and 'generation 4' in reply.error and not reply.motions
+    reply = worker.handle(BuildRequest(2, 0, 0.0, {'nope': ()}))
+    assert isinstance(reply, BuildReply) and reply.data is None and 'Error' in reply.error
+    with pytest.raises(TypeError):
+        worker.handle('what?')
+
+
+def test_planned_trajectory_samples_every_schedule_from_its_stamp():
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import JointTrajectory
+
+    worker, plans = service()
+    first = worker.handle(request(1, holds(plans), {'a': 1.4, 'b': -0.6, 'c': 0.9}, now=0.0))
+    replan = worker.handle(request(2, {'a': first.motions['a']}, {'a': -1.0}, now=0.3,
+                                   replan_at=0.35))
+    schedules = {'a': (first.motions['a'].ref, replan.motions['a'].ref),
+                 'b': (first.motions['b'].ref,), 'c': (first.motions['c'].ref,)}
+    start, stamp_ns = 0.31, 1_797_000_000_123_456_789
+    reply = worker.handle(BuildRequest(3, stamp_ns, start, schedules))
+    assert reply.error is None
+    message = deserialize_message(reply.data, JointTrajectory)
+    assert list(message.joint_names) == list(NAMES)
+    assert message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec == stamp_ns
+    offsets = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
+                        for p in message.points])
+    assert offsets[0] == pytest.approx(1.0 / RATE_HZ, abs=1e-9)
+    assert np.allclose(np.diff(offsets), 1.0 / RATE_HZ, atol=2e-9)
+    ends = [replan.motions['a'].end_time, first.motions['b'].end_time,
+            first.motions['c'].end_time]
+    assert start + offsets[-1] >= max(ends) - 1e-9 > start + offsets[-2]
+    final = message.points[-1]
+    assert list(final.velocities) == [0.0] * 3 and list(final.accelerations) == [0.0] * 3
+    assert list(final.positions) == pytest.approx([-1.0, -0.6, 0.9], abs=1e-12)
+    a_old, a_new = decode(first.motions['a'].ref), decode(replan.motions['a'].ref)
+    for point, offset in zip(message.points[::7], offsets[::7]):
+        time = start + offset
+        expected = [(a_new if time >= a_new.valid_from else a_old).evaluate([time])[:3, 0],
+                    decode(first.motions['b'].ref).evaluate([time])[:3, 0],
+                    decode(first.motions['c'].ref).evaluate([time])[:3, 0]]
+        for j in range(3):
+            actual = (point.positions[j], point.velocities[j], point.accelerations[j])
+            assert np.allclose(actual, expected[j], rtol=0, atol=1e-9), (time, j)
+
+
+def test_the_planner_process_imports_no_rclpy(tmp_path):
+    """What the child runs: plan and build, in a fresh interpreter, and rclpy is not loaded."""
+    script = tmp_path / 'probe.py'
+    script.write_text(
+        'import sys\n'
+        'sys.path.insert(0, sys.argv[1])\n'
+        'from test_planner_process import BuildRequest, holds, request, service\n'
+        'worker, plans = service()\n'
+        'reply = worker.handle(request(1, holds(plans), {"a": 1.0}, now=0.0))\n'
+        'rest = holds(plans)\n'
+        'built = worker.handle(BuildRequest(2, 0, 0.0, {n: ((reply.motions.get(n) or rest[n])'
+        '.ref,) for n in plans}))\n'
+        'assert built.data and reply.motions\n'
+        'print(sorted(m for m in sys.modules if m.split(".")[0] in '
+        '("rclpy", "rpyutils", "trajectory_msgs")))\n')
+    result = subprocess.run([sys.executable, str(script), str(ROOT / 'test')],
+                            env=child_environment(), capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == '[]', result.stdout
+
+
+def child_environment():
+    """Return the environment of a child interpreter importing this checkout's package."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), env.get('PYTHONPATH')]))
+    return env
+
+
+# ---- PlannerProcess: the real child ------------------------------------------------------
+
+
+class Probe:
+    """Collects what a PlannerProcess reports."""
+
+    def __init__(self):
+        self.messages = []
+        self.faults = []
+        self.event = threading.Event()
+
+    def on_message(self, message):
+        self.messages.append(message)
+        self.event.set()
+
+    def on_fault(self, reason):
+        self.faults.append(reason)
+        self.event.set()
+
+    def wait_for(self, predicate, timeout=60.0):
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            self.event.wait(0.05)
+            self.event.clear()
+        return True
+
+
+def alive(pid):
+    """Whether process `pid` exists and is not a zombie."""
+    try:
+        with open(f'/proc/{pid}/stat') as stream:
+            return stream.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
+@pytest.fixture
+def planner():
+    probe = Probe()
+    process = PlannerProcess(Setup(3, NAMES, planners(), RATE_HZ), probe.on_message,
+                             probe.on_fault, timeout=1.5)
+    yield process, probe
+    process.close()
+
+
+def ready(process, probe):
+    return probe.wait_for(lambda: process.ready)
+
+
+def test_requests_go_through_the_child(planner):
+    process, probe = planner
+    assert process.state == 'starting' and not process.send(BuildRequest(0, 0, 0.0, {}))
+    assert ready(process, probe)
+    assert isinstance(probe.messages[0], Ready) and probe.messages[0].pid == process.pid
+    assert process.send(request(7, holds(planners()), {'b': 0.5}, now=0.0))
+    assert probe.wait_for(lambda: isinstance(probe.messages[-1], PlanReply))
+    reply = probe.messages[-1]
+    assert reply.serial == 7 and reply.motions['b'].goal == 0.5
+    process.configure(Setup(4, NAMES, planners('ruckig+zvd'), RATE_HZ))
+    assert probe.wait_for(lambda: isinstance(probe.messages[-1], Ready)
+                          and probe.messages[-1].generation == 4)
+    assert process.send(request(8, holds(planners()), {'b': 0.5}, now=0.0, generation=4))
+    assert probe.wait_for(lambda: isinstance(probe.messages[-1], PlanReply))
+    assert probe.messages[-1].motions['b'].motion.planner.family == 'ruckig'
+    assert not probe.faults
+
+
+def test_a_killed_child_is_reported_and_restarted(planner):
+    process, probe = planner
+    assert ready(process, probe)
+    first = process.pid
+    os.kill(first, signal.SIGKILL)
+    assert probe.wait_for(lambda: probe.faults)
+    assert probe.faults == [f'planner process {first} exited (status -9)']
+    assert process.state in ('restarting', 'ready') and process.last_fault == probe.faults[0]
+    assert not process.send(request(1, holds(planners()), {'a': 0.2}, now=0.0)) or \
+        process.ready
+    assert ready(process, probe) and process.restarts == 1 and process.pid != first
+    assert not alive(first)
+    assert process.send(request(2, holds(planners()), {'a': 0.2}, now=0.0))
+    assert probe.wait_for(lambda: isinstance(probe.messages[-1], PlanReply))
+
+
+def test_a_hung_child_is_killed_and_restarted(planner):
+    process, probe = planner
+    assert ready(process, probe)
+    first = process.pid
+    os.kill(first, signal.SIGSTOP)
+    try:
+        began = time.monotonic()
+        assert process.send(request(1, holds(planners()), {'a': 0.2}, now=0.0))
+        assert probe.wait_for(lambda: probe.faults, timeout=30.0)
+        assert time.monotonic() - began >= 1.5  # the timeout, not sooner
+        assert probe.faults == [f'planner process {first} hung (no reply for 1.5 s); killed']
+        assert ready(process, probe) and process.pid != first and not alive(first)
+    finally:
+        if alive(first):
+            os.kill(first, signal.SIGKILL)
+
+
+def test_a_child_that_cannot_start_is_retried(monkeypatch):
+    monkeypatch.setattr(planner_process, 'RESTART_PAUSE_S', 0.05)
+    probe = Probe()
+    process = PlannerProcess(Setup(3, NAMES, planners(), RATE_HZ), probe.on_message,
+                             probe.on_fault, timeout=5.0,
+                             command=[sys.executable, '-c', 'import sys; sys.exit(3)'])
+    try:
+        assert probe.wait_for(lambda: len(probe.faults) >= 2)
+        assert all(fault.endswith('exited (status 3)') for fault in probe.faults)
+        assert process.state == 'restarting' and not process.ready
+    finally:
+        process.close()
+
+
+def test_close_ends_the_child_and_a_lost_parent_too(tmp_path):
+    probe = Probe()
+    process = PlannerProcess(Setup(3, NAMES, planners(), RATE_HZ), probe.on_message,
+                             probe.on_fault, timeout=5.0)
+    assert ready(process, probe)
+    pid = process.pid
+    process.close()
+    assert not alive(pid) and not probe.faults
+    # a parent killed by SIGKILL: its child ends by itself (socket closed, parent gone)
+    script = tmp_path / 'parent.py'
+    script.write_text(
+        'import sys, time\n'
+        'from vibration_shaping_ros.nodes import planner_process as pp\n'
+        'sys.path.insert(0, sys.argv[1])\n'
+        'from test_planner_process import planners, NAMES, RATE_HZ\n'
+        'p = pp.PlannerProcess(pp.Setup(0, NAMES, planners(), RATE_HZ), lambda m: None, '
+        'lambda r: None, 5.0)\n'
+        'print(p.pid, flush=True)\n'
+        'time.sleep(60)\n')
+    parent = subprocess.Popen([sys.executable, str(script), str(ROOT / 'test')],
+                              env=child_environment(), stdout=subprocess.PIPE, text=True)
+    try:
+        child = int(parent.stdout.readline())
+        assert alive(child)
+        parent.kill()
+        parent.wait()
+        deadline = time.monotonic() + 10.0
+        while alive(child) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not alive(child), 'the planner process outlived its parent'
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+
+
+# ---- serialized messages -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize('names', [['a'], ['ab', 'c'], ['joint1', 'joint2', 'joint3'],
+                                   ['x' * k for k in range(1, 8)]])
+@pytest.mark.parametrize('count', [0, 1, 2, 7])
+@pytest.mark.parametrize('frame', ['', 'w', 'base_link'])
+def test_encoded_trajectory_is_what_rclpy_reads(names, count, frame):
+    """Every field back through rclpy's deserializer (names and frames of every length mod 4)."""
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import JointTrajectory
+
+    rng = np.random.default_rng(len(names) * 100 + count)
+    times = np.sort(rng.integers(0, 5 * 10 ** 9, count))
+    positions, velocities, accelerations = (rng.normal(size=(count, len(names)))
+                                            for _ in range(3))
+    stamp = -1_234_567_891 if count % 2 else 1_797_000_000_987_654_321
+    data = encode_joint_trajectory(stamp, names, times, positions, velocities, accelerations,
+                                   frame)
+    message = deserialize_message(data, JointTrajectory)
+    assert message.header.frame_id == frame and list(message.joint_names) == names
+    assert message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec == stamp
+    assert len(message.points) == count
+    for k, point in enumerate(message.points):
+        assert list(point.positions) == positions[k].tolist()
+        assert list(point.velocities) == velocities[k].tolist()
+        assert list(point.accelerations) == accelerations[k].tolist()
+        assert len(point.effort) == 0
+        assert (point.time_from_start.sec * 1_000_000_000 + point.time_from_start.nanosec
+                == times[k])
+
+
+def test_setpoint_encoder_overwrites_one_template():
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import JointTrajectory
+
+    names = ['shoulder', 'elbow', 'w']
+    encoder = SetpointEncoder(names)
+    for stamp, values in ((1_797_000_000_123_456_789, (1.0, -2.5, 3e-9)),
+                          (5, (0.0, 0.0, -0.0))):
+        message = deserialize_message(encoder.encode(stamp, values, values[::-1], (7.0,) * 3),
+                                      JointTrajectory)
+        assert message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec == stamp
+        assert list(message.joint_names) == names and len(message.points) == 1
+        point = message.points[0]
+        assert list(point.positions) == list(values)
+        assert list(point.velocities) == list(values[::-1])
+        assert list(point.accelerations) == [7.0] * 3
+        assert point.time_from_start.sec == 0 and point.time_from_start.nanosec == 0

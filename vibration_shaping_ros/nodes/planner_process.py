@@ -1,0 +1,593 @@
+"""
+The trajectory_generator's planner process: plans goals and builds ~/planned_trajectory.
+
+The node streams from one process and plans in another, so that planning never waits for the
+1 kHz stream nor the stream for planning (they would share one interpreter otherwise). This
+module holds both ends and must not import rclpy: the child runs ``python -m
+vibration_shaping_ros.nodes.planner_process FD PARENT_PID`` and imports only the core.
+
+    stream process (the node)                       planner process (this module's main)
+    goals -> pending -> PlanRequest  ------------>  PlanningService.plan
+                        (work items, each with      (plan from rest, or replan the base)
+                         its joint's base motion)
+    schedules  <- commit <- PlanReply  <---------   PlannedMotion: the core motion pickled
+                                                    + its SampleTable (plain floats)
+    tick: SampleTable.state, publish bytes
+    ~/planned_trajectory <- BuildReply <---------   PlanningService.build (numpy + CDR)
+                        BuildRequest  ----------->  (schedules of every joint)
+
+The channel is one socket pair carrying pickled messages (multiprocessing.connection). What
+crosses is small: a motion is its reference (a piecewise polynomial), its filter parameters
+and shaper impulses, and a table of Taylor data per interval. The planner keeps no state but
+its Setup (planners by generation) and a cache of decoded motions, so a restarted planner
+needs nothing but the current Setup. It exits when the socket closes (the node ended, even by
+SIGKILL) or when its parent changes (checked every PARENT_CHECK_S), so it never outlives the
+node; it runs in a session of its own, so a terminal's Ctrl-C reaches the node only, which
+then closes the socket.
+
+PlannerProcess (the node's side) starts the child, sends messages, receives the replies on a
+thread of its own, and supervises it: a child that exits, or leaves a request unanswered for
+`timeout` s, is killed and restarted (after RESTART_PAUSE_S, doubling while it keeps failing).
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+import math
+from multiprocessing.connection import Connection
+import os
+import pickle
+import socket
+import subprocess
+import sys
+import threading
+import time
+import traceback
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from vibration_shaping_ros.core.sampler import SampleTable
+from vibration_shaping_ros.core.shaped_motion import ShapedMotion, synchronized
+from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory
+
+PARENT_CHECK_S = 0.5
+RESTART_PAUSE_S = 0.5  # before a restart after a fault; doubled while faults follow quickly
+RESTART_PAUSE_MAX_S = 8.0
+STOP_TIMEOUT_S = 3.0  # the child has this long to exit once its socket is closed
+START_TIMEOUT_S = 60.0  # a child not ready this long after its start is a fault (imports)
+DECODED_CACHE = 256  # decoded motions kept by the planner process
+_ZERO = 1e-12  # |velocity| below which the final planned point is exactly at rest
+
+
+# ---------------------------------------------------------------------------------------------
+# messages
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What the planner plans with: sent at start-up, after a restart, on parameter changes."""
+
+    generation: int
+    joint_names: Tuple[str, ...]
+    planners: Mapping[str, object]  # joint -> core MotionPlanner or AutoPlanner
+    rate_hz: float
+    synchronize_joints: bool = False
+
+
+@dataclass(frozen=True)
+class Ready:
+    """The planner has the Setup of `generation` and waits for requests."""
+
+    generation: int
+    pid: int
+
+
+@dataclass(frozen=True)
+class MotionRef:
+    """A motion as the stream holds it: the pickled core motion, started `delay` s later."""
+
+    payload: bytes
+    delay: float = 0.0
+
+
+@dataclass(frozen=True)
+class WorkItem:
+    """
+    One joint's work in a PlanRequest.
+
+    kind 'goal': to `goal` from the joint's motion `base` (its latest): from rest if `base`
+    has ended at the request's `now`, else replanned from the request's `replan_at`.
+    """
+
+    joint: str
+    base: MotionRef
+    goal: float
+    kind: str = 'goal'
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """A batch of work items, planned with the Setup of `generation` (motion times, s)."""
+
+    serial: int
+    generation: int
+    now: float
+    replan_at: float
+    items: Tuple[WorkItem, ...]
+
+
+@dataclass(frozen=True)
+class PlannedMotion:
+    """
+    A planned motion as it crosses to the stream: pickled, with its SampleTable.
+
+    The times are the motion's own (s, the node's motion time axis); `delayed` starts it
+    later without decoding it. `from_rest` tells a plan from rest from a replan.
+    """
+
+    payload: bytes
+    table: SampleTable
+    start_time: float
+    valid_from: float
+    end_time: float
+    goal: float
+    from_rest: bool
+    delay: float = 0.0
+
+    @classmethod
+    def of(cls, motion: ShapedMotion, from_rest: bool) -> 'PlannedMotion':
+        """Encode `motion` (its table computed at once: the stream never evaluates)."""
+        table = motion.sampler.table()
+        clean = replace(motion)  # without the cached filter state and sampler
+        return cls(pickle.dumps(clean, pickle.HIGHEST_PROTOCOL), table,
+                   float(motion.start_time), float(motion.valid_from), float(motion.end_time),
+                   float(motion.goal), from_rest)
+
+    @property
+    def ref(self) -> MotionRef:
+        """Return what a request carries of this motion."""
+        return MotionRef(self.payload, self.delay)
+
+    def delayed(self, delay: float) -> 'PlannedMotion':
+        """Return the same motion started `delay` s later (only valid from rest)."""
+        return replace(self, table=self.table.shifted(delay),
+                       start_time=self.start_time + delay, valid_from=self.valid_from + delay,
+                       end_time=self.end_time + delay, delay=self.delay + delay)
+
+    @cached_property
+    def motion(self) -> ShapedMotion:
+        """Return the core motion, decoded (numpy: not for the stream's hot path)."""
+        return decode(self.ref)
+
+
+@dataclass(frozen=True)
+class PlanReply:
+    """
+    The outcome of a PlanRequest.
+
+    `motions` by joint; `failed`: joints whose replan the core refused (why), to be tried
+    again; `rejected`: why the batch was refused (a plan from rest failed: nothing planned);
+    `error`: an internal error (traceback), nothing planned.
+    """
+
+    serial: int
+    motions: Mapping[str, PlannedMotion] = field(default_factory=dict)
+    failed: Mapping[str, str] = field(default_factory=dict)
+    rejected: Optional[str] = None
+    error: Optional[str] = None
+    seconds: float = 0.0  # planning time in the planner process
+
+
+@dataclass(frozen=True)
+class BuildRequest:
+    """Build ~/planned_trajectory from `start` (motion time of `stamp_ns`) on."""
+
+    serial: int
+    stamp_ns: int
+    start: float
+    schedules: Mapping[str, Tuple[MotionRef, ...]]  # joint -> its motions by valid_from
+
+
+@dataclass(frozen=True)
+class BuildReply:
+    """The serialized trajectory_msgs/JointTrajectory, or the error that prevented it."""
+
+    serial: int
+    data: Optional[bytes] = None
+    error: Optional[str] = None
+    seconds: float = 0.0
+
+
+# ---------------------------------------------------------------------------------------------
+# the planner's work
+
+
+def decode(ref: MotionRef) -> ShapedMotion:
+    """Return the core motion of `ref`."""
+    motion = pickle.loads(ref.payload)
+    return motion.delayed(ref.delay) if ref.delay else motion
+
+
+def evaluate_schedule(schedule: Sequence[ShapedMotion], times: np.ndarray) -> np.ndarray:
+    """Evaluate a joint's schedule at `times`, each motion from its valid_from on: (4, n)."""
+    times = np.asarray(times, dtype=float)
+    if len(schedule) == 1:
+        return schedule[0].evaluate(times)
+    which = np.searchsorted([motion.valid_from for motion in schedule[1:]], times,
+                            side='right')
+    values = np.empty((4, len(times)))
+    for index in np.unique(which):
+        chosen = which == index
+        values[:, chosen] = schedule[index].evaluate(times[chosen])
+    return values
+
+
+def planned_samples(schedules: Mapping[str, Sequence[ShapedMotion]],
+                    joint_names: Sequence[str], start: float, period: float
+                    ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Sample every joint's schedule from `start` until all rest, every `period` (s).
+
+    Return the offsets from `start` (s, (n,)) and the positions, velocities and
+    accelerations ((n, joints), in `joint_names` order): the points of ~/planned_trajectory.
+    Each schedule lists a joint's motions by valid_from (each taking over at its valid_from).
+    The first point is one period after `start`, the last one the first sample at or after
+    the end of the motion, at rest: the offsets strictly increase and the final velocity is
+    zero, as a joint_trajectory_controller requires.
+    """
+    end = max(schedule[-1].end_time for schedule in schedules.values())
+    count = max(1, math.ceil((end - start) / period - 1e-9))
+    offsets = period * np.arange(1, count + 1)
+    states = [evaluate_schedule(schedules[name], start + offsets) for name in joint_names]
+    positions = np.array([s[0] for s in states]).T
+    velocities = np.array([s[1] for s in states]).T
+    accelerations = np.array([s[2] for s in states]).T
+    velocities[-1][np.abs(velocities[-1]) < _ZERO] = 0.0
+    accelerations[-1][np.abs(accelerations[-1]) < _ZERO] = 0.0
+    return offsets, positions, velocities, accelerations
+
+
+class PlanningService:
+    """The planner process's work, without the process (so that tests can call it directly)."""
+
+    def __init__(self) -> None:
+        self._setup: Optional[Setup] = None
+        self._decoded: 'OrderedDict[MotionRef, ShapedMotion]' = OrderedDict()
+
+    def handle(self, message: object) -> object:
+        """Return the reply to one message."""
+        if isinstance(message, Setup):
+            return self.configure(message)
+        if isinstance(message, PlanRequest):
+            return self.plan(message)
+        if isinstance(message, BuildRequest):
+            return self.build(message)
+        raise TypeError(f'unexpected message {type(message).__name__}')
+
+    def configure(self, setup: Setup) -> Ready:
+        """Plan with `setup` from now on."""
+        self._setup = setup
+        return Ready(setup.generation, os.getpid())
+
+    def _motion(self, ref: MotionRef) -> ShapedMotion:
+        """Decode `ref`, or take it from the cache of decoded motions."""
+        motion = self._decoded.get(ref)
+        if motion is None:
+            motion = self._decoded[ref] = decode(ref)
+            if len(self._decoded) > DECODED_CACHE:
+                self._decoded.popitem(last=False)
+        else:
+            self._decoded.move_to_end(ref)
+        return motion
+
+    def plan(self, request: PlanRequest) -> PlanReply:
+        """
+        Plan every work item; a failed plan from rest rejects the batch.
+
+        A failed replan is reported in `failed` (the stream tries it again): in exact
+        arithmetic the core always finds one, at the latest from rest, but far from t = 0 its
+        limit checks can fail by rounding. With synchronize_joints, the joints planned from
+        rest are stretched to end together.
+        """
+        began = time.perf_counter()
+        try:
+            setup = self._setup
+            if setup is None or setup.generation != request.generation:
+                raise RuntimeError(f'request of generation {request.generation}, setup '
+                                   f'{None if setup is None else setup.generation}')
+            motions: Dict[str, ShapedMotion] = {}
+            fresh: List[str] = []
+            failed: Dict[str, str] = {}
+            for item in request.items:
+                if item.kind != 'goal':
+                    raise ValueError(f'unknown work item kind {item.kind!r}')
+                base = self._motion(item.base)
+                if request.now >= base.end_time:
+                    try:
+                        motions[item.joint] = setup.planners[item.joint].plan(
+                            base.goal, item.goal, request.now)
+                    except (ValueError, RuntimeError) as error:
+                        return PlanReply(request.serial,
+                                         rejected=f'{item.joint}: cannot plan to '
+                                                  f'{item.goal:.6g}: {error}',
+                                         seconds=time.perf_counter() - began)
+                    fresh.append(item.joint)
+                    continue
+                try:
+                    motions[item.joint] = base.replanned(request.replan_at, item.goal)
+                except (ValueError, RuntimeError) as error:
+                    failed[item.joint] = str(error)
+            if setup.synchronize_joints and len(fresh) > 1:
+                motions.update(zip(fresh, synchronized([motions[name] for name in fresh])))
+            planned = {name: PlannedMotion.of(motion, name in fresh)
+                       for name, motion in motions.items()}
+        except Exception:  # a bug must not end the planner: the stream reports it
+            return PlanReply(request.serial, error=traceback.format_exc(),
+                             seconds=time.perf_counter() - began)
+        return PlanReply(request.serial, planned, failed,
+                         seconds=time.perf_counter() - began)
+
+    def build(self, request: BuildRequest) -> BuildReply:
+        """Sample the schedules (planned_samples) and encode ~/planned_trajectory."""
+        began = time.perf_counter()
+        try:
+            setup = self._setup
+            schedules = {name: [self._motion(ref) for ref in refs]
+                         for name, refs in request.schedules.items()}
+            offsets, positions, velocities, accelerations = planned_samples(
+                schedules, setup.joint_names, request.start, 1.0 / setup.rate_hz)
+            data = encode_joint_trajectory(request.stamp_ns, setup.joint_names,
+                                           np.rint(offsets * 1e9).astype(np.int64), positions,
+                                           velocities, accelerations)
+        except Exception:
+            return BuildReply(request.serial, error=traceback.format_exc(),
+                              seconds=time.perf_counter() - began)
+        return BuildReply(request.serial, data, seconds=time.perf_counter() - began)
+
+
+def serve(connection: Connection, service: Optional[PlanningService] = None) -> None:
+    """
+    Answer the messages of `connection` until it closes.
+
+    Plans come first: a BuildRequest waits while another message is waiting (the latest
+    BuildRequest replaces an older one that has not started).
+    """
+    service = service or PlanningService()
+    build: Optional[BuildRequest] = None
+    while True:
+        if build is not None and not connection.poll(0.0):
+            request, build = build, None
+            connection.send(service.handle(request))
+            continue
+        try:
+            message = connection.recv()
+        except EOFError:
+            return
+        if isinstance(message, BuildRequest):
+            build = message
+            continue
+        connection.send(service.handle(message))
+
+
+def _watch_parent(parent: int) -> None:
+    """End this process once its parent is gone (a busy planner misses the socket's EOF)."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_CHECK_S)
+    os._exit(0)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of the planner process: ``FD PARENT_PID``; returns the exit status."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    descriptor, parent = int(argv[0]), int(argv[1])
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
+                     name='parent_watch').start()
+    connection = Connection(descriptor)
+    try:
+        serve(connection)
+    except (BrokenPipeError, ConnectionResetError):  # the node went away mid-reply
+        pass
+    finally:
+        connection.close()
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# the node's side
+
+
+def planner_command() -> List[str]:
+    """Return the command line of the planner process (its socket's fd and our pid follow)."""
+    return [sys.executable, '-m', 'vibration_shaping_ros.nodes.planner_process']
+
+
+class PlannerProcess:
+    """
+    The planner child process, seen from the node: start, send, receive, supervise, restart.
+
+    Replies go to `on_message(message)`, called on this object's reader thread. A child that
+    exits or leaves a request unanswered for `timeout` s (START_TIMEOUT_S for its first
+    reply, while it imports the core) is a fault: `on_fault(reason)` is
+    called (the child is killed if need be), and the child restarted with the latest Setup,
+    after RESTART_PAUSE_S (doubling up to RESTART_PAUSE_MAX_S while faults follow each other
+    without a Ready in between). `state` is 'starting' until the first Ready, 'ready' while
+    the child answers, 'restarting' from a fault to the next Ready.
+    """
+
+    def __init__(self, setup: Setup, on_message: Callable[[object], None],
+                 on_fault: Callable[[str], None], timeout: float,
+                 command: Optional[Sequence[str]] = None) -> None:
+        self._setup = setup
+        self._on_message = on_message
+        self._on_fault = on_fault
+        self._timeout = timeout
+        self._command = list(command) if command is not None else planner_command()
+        self._lock = threading.Lock()  # guards the fields below and serialises the sends
+        self._process: Optional[subprocess.Popen] = None
+        self._connection: Optional[Connection] = None
+        self._waiting = 0  # requests sent and not answered yet
+        self._progress = 0.0  # monotonic instant of the last reply (or first wait)
+        self._closing = False
+        self.state = 'starting'
+        self.restarts = 0
+        self.last_fault: Optional[str] = None
+        self._pause = RESTART_PAUSE_S
+        self._thread = threading.Thread(target=self._run, daemon=True, name='planner_reader')
+        self._spawn()  # OSError: no planner, no node
+        self._thread.start()
+
+    @property
+    def pid(self) -> Optional[int]:
+        """Process id of the current child, None between a fault and its restart."""
+        process = self._process
+        return process.pid if process is not None else None
+
+    @property
+    def ready(self) -> bool:
+        """Whether the child answers requests (state 'ready')."""
+        return self.state == 'ready'
+
+    def _spawn(self) -> None:
+        """Start a child and send it the current Setup (lock held or not yet shared)."""
+        ours, theirs = socket.socketpair()
+        env = dict(os.environ)
+        # the same package as ours, wherever it was imported from
+        root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        env['PYTHONPATH'] = os.pathsep.join(filter(None, [root, env.get('PYTHONPATH')]))
+        try:
+            self._process = subprocess.Popen(
+                self._command + [str(theirs.fileno()), str(os.getpid())],
+                pass_fds=(theirs.fileno(),), env=env, stdin=subprocess.DEVNULL,
+                start_new_session=True)
+        except OSError:
+            ours.close()
+            raise
+        finally:
+            theirs.close()
+        self._connection = Connection(ours.detach())
+        self._waiting = 0
+        self._send(self._setup)
+
+    def _send(self, message: object) -> bool:
+        """Send `message` (lock held); False if the child cannot take it now."""
+        connection = self._connection
+        if connection is None:
+            return False
+        try:
+            connection.send(message)
+        except (OSError, ValueError):  # closed or broken: the reader reports the fault
+            return False
+        if self._waiting == 0:
+            self._progress = time.monotonic()
+        self._waiting += 1
+        return True
+
+    def configure(self, setup: Setup) -> None:
+        """Plan with `setup` from now on (kept for restarts)."""
+        with self._lock:
+            self._setup = setup
+            self._send(setup)
+
+    def send(self, message: object) -> bool:
+        """Send a request; False if the child is not ready (nothing sent)."""
+        with self._lock:
+            return self.state == 'ready' and self._send(message)
+
+    def close(self) -> None:
+        """Close the socket (the child exits), wait for it (kill it if it lingers)."""
+        with self._lock:
+            self._closing = True
+            connection, self._connection = self._connection, None
+        if connection is not None:
+            connection.close()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=STOP_TIMEOUT_S + 1.0)
+        self._reap(STOP_TIMEOUT_S)
+
+    def _reap(self, timeout: float) -> Optional[int]:
+        """Wait for the child (kill it after `timeout` s); return its exit status."""
+        process = self._process
+        if process is None:
+            return None
+        try:
+            return process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            return process.wait()
+
+    def _run(self) -> None:
+        """Reader thread: replies to on_message, faults to on_fault, restarts."""
+        while True:
+            with self._lock:
+                if self._closing:
+                    return
+                connection, process = self._connection, self._process
+                waiting, progress = self._waiting, self._progress
+            reason = None
+            try:
+                if connection.poll(0.1):
+                    message = connection.recv()
+                    with self._lock:
+                        self._waiting = max(0, self._waiting - 1)
+                        self._progress = time.monotonic()
+                        if isinstance(message, Ready) and message.generation == \
+                                self._setup.generation:
+                            self.state = 'ready'
+                            self._pause = RESTART_PAUSE_S
+                    self._on_message(message)
+                    continue
+                if waiting and time.monotonic() - progress > self._limit():
+                    reason = (f'planner process {process.pid} hung (no reply for '
+                              f'{self._limit():g} s); killed')
+                    process.kill()
+                elif process.poll() is not None:
+                    reason = f'planner process {process.pid} exited (status {process.returncode})'
+            except (EOFError, OSError, ValueError):
+                with self._lock:
+                    if self._closing:
+                        return
+                status = self._reap(1.0)
+                reason = f'planner process {process.pid} exited (status {status})'
+            if reason is not None:
+                self._fault(reason)
+
+    def _limit(self) -> float:
+        """How long (s) a request may go unanswered: longer until the child is first ready."""
+        return self._timeout if self.state == 'ready' else max(self._timeout, START_TIMEOUT_S)
+
+    def _fault(self, reason: str) -> None:
+        """Record the fault, tell the node, restart the child (after a pause) until it runs."""
+        while True:
+            with self._lock:
+                connection, self._connection = self._connection, None
+                self.state = 'restarting'
+                self.last_fault = reason
+                pause = self._pause
+                self._pause = min(RESTART_PAUSE_MAX_S, 2.0 * pause)
+            if connection is not None:
+                connection.close()
+            self._reap(1.0)
+            self._on_fault(reason)
+            deadline = time.monotonic() + pause
+            while time.monotonic() < deadline:
+                with self._lock:
+                    if self._closing:
+                        return
+                time.sleep(0.05)
+            with self._lock:
+                if self._closing:
+                    return
+                self.restarts += 1
+                try:
+                    self._spawn()
+                    return
+                except OSError as error:
+                    reason = f'cannot start the planner process: {error}'
+
+
+if __name__ == '__main__':
+    from vibration_shaping_ros.nodes import planner_process
+
+    sys.exit(planner_process.main())
