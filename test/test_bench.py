@@ -54,6 +54,10 @@ def test_core_figures(report):
     for method in bench.PLAN_METHODS:
         check_stats(core['plan'][method]['per_joint'], f'plan per joint {method}')
         assert core['plan'][method]['per_joint']['n'] == 6 * core['plan'][method]['n']
+        with_table = core['plan'][method]['with_table']
+        check_stats(with_table, f'plan with the tables {method}')
+        assert with_table['n'] == core['plan'][method]['n']
+        assert with_table['min_s'] >= core['plan'][method]['min_s']
         check_stats(core['sample'][method]['at_rest'], f'sample at rest {method}')
     simulator = core['simulator']
     check_stats(simulator, 'simulator')
@@ -65,7 +69,7 @@ def test_core_figures(report):
 def test_targets_and_no_ros(report):
     assert report['ros'] is None
     names = [row['name'] for row in report['targets']]
-    assert len(names) == 2 * len(bench.PLAN_METHODS) + 1
+    assert len(names) == 2 * len(bench.PLAN_METHODS) + 2  # + the p99 of damped_jerk+zv
     for row in report['targets']:
         assert positive(row['value']) and positive(row['target']), row
         assert isinstance(row['met'], bool), row

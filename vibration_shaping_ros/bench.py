@@ -3,8 +3,9 @@ Benchmarks of the core and of the trajectory_generator node (`vibration-shaping 
 
 Core (in this process, no ROS):
 - planning one goal for 6 joints with 2 modes each (MotionPlanner.plan: reference, smoothing
-  filter and shaper, and its MotionSampler: ready to sample), for damped_jerk+zv and
-  ruckig+zvd;
+  filter and shaper, and its MotionSampler's layout), for damped_jerk+zv and ruckig+zvd; and
+  the same with every interval's Taylor data (MotionSampler.table: what the node's planner
+  process sends with each motion);
 - sampling one setpoint for the 6 joints (ShapedMotion.state_at at one time per joint, as the
   node's timer does), all joints moving;
 - replanning one moving joint (ShapedMotion.replanned);
@@ -13,14 +14,17 @@ Core (in this process, no ROS):
 ROS (`--ros`, separate processes and real DDS): the INSTALLED trajectory_generator (found as
 `ros2 run` finds it) is started with a generated parameter file (6 joints, rate_hz 1000); this
 process publishes goals and listens to the stream. Figures: goal-to-first-new-setpoint latency
-from rest, the stream's rate, periods (receive times and header stamps), late share, stamp drift
-against the ideal timer grid and against the published plan, and the generator's CPU share
-(/proc/<pid>/stat). Three phases: "hold" (no goals), "latency" (small goals from rest, each
-sent once the previous one is reached) and "moving" (full back-and-forth moves for --seconds,
-each goal sent as soon as the previous one is reached). Build and source the workspace first
-(scripts/setup_env.sh, then .ws/install/local_setup.bash); the venv is added to the
-generator's AMENT_PREFIX_PATH. Set VSR_BENCH_DOMAIN_ID to choose the ROS domain (default:
-a random one in 1..101, discovery limited to this machine).
+from rest, the stream's rate, periods (receive times and header stamps), late share, stamp
+drift against the ideal timer grid and against the published plan, and the CPU share of the
+generator's stream process and of its planner process (/proc/<pid>/stat). Five phases: "hold"
+(no goals), "latency" (small goals from rest, each sent once the previous one is reached),
+"moving" (full back-and-forth moves for --seconds, each goal sent as soon as the previous one
+is reached), "storm" (STORM_RATE_HZ valid goals per second, random joints and positions) and
+"auto" (the node switched to profile auto, whose plans take tens of ms to seconds: moves from
+rest, each goal sent once the previous one is reached). Build and source the workspace first
+(scripts/setup_env.sh, then .ws/install/local_setup.bash); the venv is added to the generator's
+AMENT_PREFIX_PATH. Set VSR_BENCH_DOMAIN_ID to choose the ROS domain (default: a random one in
+1..101, discovery limited to this machine).
 
 These are benchmarks, not tests: they print figures and say which targets were met. Start them
 with OPENBLAS_NUM_THREADS=1 (BLAS threads make small matrix products far slower on a few
@@ -63,12 +67,18 @@ LATE_MARGIN = 0.5e-3  # s: a period longer than 1/rate + this is late
 
 TARGETS = {
     'plan_median_s': 1e-3,
+    'plan_p99_s': 3e-3,  # damped_jerk+zv
     'sample_median_s': 20e-6,
     'simulator_rtf': 20.0,
     'latency_p99_s': 5e-3,
-    'late_share': 0.01,
-    'cpu_share': 0.25,
+    'late_share': 0.01,  # received
+    'late_share_stamp': 0.005,
+    'cpu_share': 0.25,  # the stream process
+    'rate_share': 0.98,  # of rate_hz, stamped, during the goal storm and with profile auto
 }
+STORM_RATE_HZ = 1000.0
+STORM_SECONDS = 10.0  # (at most; a third of --seconds)
+AUTO_SECONDS = 30.0  # (at most; --seconds)
 
 
 @dataclass(frozen=True)
@@ -217,21 +227,39 @@ def sample_setpoint(motions: Sequence[Any], time_s: float) -> np.ndarray:
 
 
 def bench_plan(method: str, budget: Budget) -> Dict[str, Any]:
-    """Time planning one goal for all 6 joints (plan + shape, ready to sample)."""
+    """
+    Time planning one goal for all 6 joints: plan and sampler layout, then the table.
+
+    The figures are for the plan and layout; `with_table` adds every interval's Taylor data
+    (MotionSampler.table), what the node's planner process computes for each motion.
+    """
     chain = planners(method)
     per_joint: List[float] = []
+    goals: List[Tuple[float, float]] = []  # (plan and layout, with the table), per goal
+    clock = time.perf_counter_ns
 
     def goal(rep: int) -> None:
+        planned = tabled = 0
         for index, planner in enumerate(chain):
             start, target = _move(rep, index)
-            begin = time.perf_counter_ns()
-            planner.plan(start, target, 10.0 * rep).sampler  # ready to sample
-            per_joint.append((time.perf_counter_ns() - begin) * 1e-9)
+            begin = clock()
+            motion = planner.plan(start, target, 10.0 * rep)
+            motion.sampler  # its layout
+            laid = clock()
+            motion.sampler.table()
+            end = clock()
+            per_joint.append((laid - begin) * 1e-9)
+            planned += laid - begin
+            tabled += end - begin
+        goals.append((planned * 1e-9, tabled * 1e-9))
 
     goal(0)  # warm-up (imports, caches)
     per_joint.clear()
-    result = stats(_repeat(goal, budget))
+    goals.clear()
+    _repeat(goal, budget)
+    result = stats([planned for planned, _ in goals])
     result['per_joint'] = stats(per_joint)
+    result['with_table'] = stats([tabled for _, tabled in goals])
     return result
 
 
@@ -376,11 +404,11 @@ def _process_tree(pid: int) -> List[int]:
     return tree
 
 
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time (s) of a process and its descendants, from /proc/<pid>/stat."""
+def cpu_seconds(pid: int, descendants: bool = True) -> float:
+    """User + system CPU time (s) of a process (and its descendants), from /proc/<pid>/stat."""
     ticks = os.sysconf('SC_CLK_TCK')
     total = 0
-    for member in _process_tree(pid):
+    for member in _process_tree(pid) if descendants else [pid]:
         try:
             with open(f'/proc/{member}/stat') as stream:
                 fields = stream.read().rsplit(')', 1)[1].split()
@@ -519,6 +547,7 @@ class RosBench:
         self.records = _Record()
         self.planned: List[Tuple[int, int, bytes]] = []  # (mono, wall, raw message)
         self.goal_log: List[Dict[str, Any]] = []
+        self.storm_goals = 0
         self.process: Optional[subprocess.Popen] = None
 
     # ---- process ----------------------------------------------------------------------------
@@ -659,6 +688,9 @@ class RosBench:
                                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
                 node.create_subscription(JointTrajectory, f'/{NODE_NAME}/planned_trajectory',
                                          self._on_planned, planned_qos, raw=True)
+                from rclpy.parameter_client import AsyncParameterClient
+
+                self.parameters = AsyncParameterClient(node, f'/{NODE_NAME}')
                 self.executor = make_executor(context)
                 self.executor.add_node(node)
                 started = time.monotonic()
@@ -721,19 +753,77 @@ class RosBench:
                 self._spin_until(lambda: self._at(target) or time.monotonic() >= end,
                                  self.seconds + 60.0, 'a moving goal reached')
         windows['moving'] = self._window(moving, pid)
-        return {'windows': windows}
+
+        # 4. Goal storm: valid goals at STORM_RATE_HZ (random joints and positions).
+        storm_seconds = max(1.0, min(STORM_SECONDS, self.seconds / 3.0))
+        self.log(f'ros: goal storm, {STORM_RATE_HZ:g} goals/s for {storm_seconds:g} s')
+        windows['storm'] = self._window(lambda: self._storm(storm_seconds), pid)
+        self._publish_goal(home, 'storm_end')
+        self._spin_until(lambda: self._at(home), 60.0, 'the goal after the storm reached')
+
+        # 5. profile auto: plans of tens of ms to seconds in the planner process.
+        auto_seconds = max(3.0, min(AUTO_SECONDS, self.seconds))
+        self.log(f'ros: profile auto, {auto_seconds:g} s of moves from rest')
+        near = [h + (0.3 if index % 2 == 0 else -0.3) for index, h in enumerate(home)]
+
+        def auto() -> None:
+            self._set_parameter('profile', 'auto')
+            end = time.monotonic() + auto_seconds
+            count = 0
+            while time.monotonic() < end:
+                target = near if count % 2 == 0 else home
+                self._spin_for(0.05)  # from rest
+                self._publish_goal(target, 'auto')
+                count += 1
+                self._spin_until(lambda: self._at(target), auto_seconds + 120.0,
+                                 'an auto goal reached')
+        windows['auto'] = self._window(auto, pid)
+        return {'windows': windows, 'storm_goals': self.storm_goals}
+
+    def _storm(self, seconds: float) -> None:
+        """Publish valid goals at STORM_RATE_HZ for `seconds` (an absolute schedule)."""
+        from sensor_msgs.msg import JointState
+
+        rng = random.Random(11)
+        start = time.monotonic()
+        while True:
+            due = start + self.storm_goals / STORM_RATE_HZ
+            now = time.monotonic()
+            if due >= start + seconds:
+                return
+            if now < due:
+                self.executor.spin_once(timeout_sec=due - now)
+                continue
+            joints = rng.sample(JOINTS, rng.randint(1, len(JOINTS)))
+            self.goal_pub.publish(JointState(
+                name=[joint.name for joint in joints],
+                position=[joint.home + rng.uniform(-0.9, 0.9) for joint in joints]))
+            self.storm_goals += 1
+
+    def _set_parameter(self, name: str, value: Any) -> None:
+        """Set one parameter of the generator (through its parameter service)."""
+        from rclpy.parameter import Parameter
+
+        future = self.parameters.set_parameters([Parameter(name, value=value)])
+        self._spin_until(future.done, 30.0, f'the generator to set {name}')
+        result = future.result().results[0]
+        if not result.successful:
+            raise RuntimeError(f'{EXECUTABLE} refused {name}={value!r}: {result.reason}')
 
     def _window(self, body: Callable[[], None], pid: int) -> Dict[str, Any]:
+        """Run `body`; the records it spans and the CPU shares of the processes meanwhile."""
         first = len(self.records)
-        cpu0, wall0 = cpu_seconds(pid), time.monotonic()
+        stream0, tree0, wall0 = cpu_seconds(pid, False), cpu_seconds(pid), time.monotonic()
         own0 = time.process_time()
         body()
-        cpu1, wall1 = cpu_seconds(pid), time.monotonic()
+        stream1, tree1, wall1 = cpu_seconds(pid, False), cpu_seconds(pid), time.monotonic()
         own1 = time.process_time()
+        wall = wall1 - wall0
         return {'first': first, 'last': len(self.records),
-                'cpu_share': (cpu1 - cpu0) / (wall1 - wall0),
-                'bench_cpu_share': (own1 - own0) / (wall1 - wall0),
-                'wall_s': wall1 - wall0}
+                'cpu_share': (stream1 - stream0) / wall,  # the stream process alone
+                'planner_cpu_share': ((tree1 - stream1) - (tree0 - stream0)) / wall,
+                'bench_cpu_share': (own1 - own0) / wall,
+                'wall_s': wall}
 
 
 def _planned_messages(raw: Sequence[Tuple[int, int, bytes]]) -> List[Dict[str, Any]]:
@@ -770,8 +860,8 @@ def analyse_ros(bench: RosBench, raw: Dict[str, Any]) -> Dict[str, Any]:
     for name, window in raw['windows'].items():
         span = slice(window['first'], window['last'])
         figures = _period_stats(mono[span], stamp[span], period)
-        figures['cpu_share'] = window['cpu_share']
-        figures['bench_cpu_share'] = window['bench_cpu_share']
+        for key in ('cpu_share', 'planner_cpu_share', 'bench_cpu_share'):
+            figures[key] = window[key]
         transport = (wall[span] - stamp[span]) * 1e-9
         figures['transport'] = stats(transport)
         if len(positions[span]) > 1:
@@ -780,25 +870,33 @@ def analyse_ros(bench: RosBench, raw: Dict[str, Any]) -> Dict[str, Any]:
         windows[name] = figures
     result['windows'] = windows
     result['goals_sent'] = len(bench.goal_log)
+    result['storm_goals'] = raw['storm_goals']
     result['whole_run'] = timer_grid(stamp, period) if len(stamp) > 16 else {}
 
     plans = _planned_messages(bench.planned)
     result['plans_received'] = len(plans)
-    # Match each goal with its plan: the first plan received after the goal was published.
-    plan_starts = np.array([plan['recv_mono'] for plan in plans], dtype=np.int64)
+    # Match each goal with its plan: the first plan stamped (planned, at the generator) after
+    # the goal was published; a plan built later for earlier motions (the generator defers
+    # ~/planned_trajectory while goals wait) is stamped before.
+    plan_starts = np.array([plan['start_ns'] for plan in plans], dtype=np.int64)
     latencies, to_ready, ready_to_stamp, setpoint_transport, first_steps = [], [], [], [], []
+    auto_latencies = []
     plan_time, skipped = [], []
     offsets_by_goal: List[np.ndarray] = []
     errors: List[float] = []
     for number, goal in enumerate(bench.goal_log):
         following = bench.goal_log[number + 1]['mark'] if number + 1 < len(bench.goal_log) \
             else len(records)
-        choice = np.flatnonzero(plan_starts > goal['mono'])
+        choice = np.flatnonzero(plan_starts > goal['wall'])
         plan = plans[choice[0]] if choice.size else None
-        if goal['kind'] == 'latency':
+        first = None
+        if goal['kind'] in ('latency', 'auto'):  # from rest: the first setpoint that moves
             hold = goal['hold']
             first = next((k for k in range(goal['mark'], following)
                           if mono[k] > goal['mono'] and records.positions[k] != hold), None)
+        if goal['kind'] == 'auto' and first is not None:
+            auto_latencies.append((mono[first] - goal['mono']) * 1e-9)
+        if goal['kind'] == 'latency':
             if first is not None:
                 latencies.append((mono[first] - goal['mono']) * 1e-9)
                 setpoint_transport.append((wall[first] - stamp[first]) * 1e-9)
@@ -821,6 +919,7 @@ def analyse_ros(bench: RosBench, raw: Dict[str, Any]) -> Dict[str, Any]:
             if error is not None:
                 errors.append(error)
     result['latency'] = stats(latencies)
+    result['auto_latency'] = stats(auto_latencies)
     result['latency_breakdown'] = {
         'goal_to_plan_ready_s': stats(to_ready),
         'plan_ready_to_first_stamp_s': stats(ready_to_stamp),
@@ -900,6 +999,9 @@ def targets(report: Dict[str, Any]) -> List[Dict[str, Any]]:
     for method, figures in core['plan'].items():
         add(f'plan 6-joint goal {method} median', figures.get('median_s'),
             TARGETS['plan_median_s'], True, 's')
+        if method == 'damped_jerk+zv':
+            add(f'plan 6-joint goal {method} p99', figures.get('p99_s'),
+                TARGETS['plan_p99_s'], True, 's')
     for method, figures in core['sample'].items():
         add(f'sample 6-joint setpoint {method} median', figures.get('median_s'),
             TARGETS['sample_median_s'], True, 's')
@@ -909,17 +1011,32 @@ def targets(report: Dict[str, Any]) -> List[Dict[str, Any]]:
     if ros:
         add(f'ROS goal-to-first-setpoint latency p99 ({ros["method"]})',
             ros['latency'].get('p99_s'), TARGETS['latency_p99_s'], True, 's')
-        moving = ros['windows'].get('moving', {})
-        for key, label in (('late_share_receive', 'received'), ('late_share_stamp', 'stamped')):
+        windows = ros['windows']
+        moving = windows.get('moving', {})
+        for key, label, target in (('late_share_receive', 'received', 'late_share'),
+                                   ('late_share_stamp', 'stamped', 'late_share_stamp')):
             add(f'ROS moving stream periods > 0.5 ms late ({label})', moving.get(key),
-                TARGETS['late_share'], True, 'share')
-        add('ROS generator CPU, moving stream', moving.get('cpu_share'), TARGETS['cpu_share'],
-            True, 'share')
-        hold = ros['windows'].get('hold', {})
+                TARGETS[target], True, 'share')
+        add('ROS stream process CPU, moving stream', moving.get('cpu_share'),
+            TARGETS['cpu_share'], True, 'share')
+        hold = windows.get('hold', {})
         add('ROS hold stream periods > 0.5 ms late (received)', hold.get('late_share_receive'),
             TARGETS['late_share'], True, 'share')
-        add('ROS generator CPU, hold stream', hold.get('cpu_share'), TARGETS['cpu_share'],
+        add('ROS stream process CPU, hold stream', hold.get('cpu_share'), TARGETS['cpu_share'],
             True, 'share')
+        rate = ros['rate_hz']
+        for name, label in (('storm', f'goal storm {STORM_RATE_HZ:g}/s'),
+                            ('auto', 'profile auto')):
+            window = windows.get(name, {})
+            stamped = window.get('stamped_rate_hz')
+            add(f'ROS {label}: stream rate / rate_hz (stamped)',
+                None if stamped is None else stamped / rate, TARGETS['rate_share'], False,
+                'share')
+        auto = windows.get('auto', {})
+        add('ROS profile auto: periods > 0.5 ms late (stamped)', auto.get('late_share_stamp'),
+            TARGETS['late_share_stamp'], True, 'share')
+        add('ROS profile auto: stream process CPU', auto.get('cpu_share'),
+            TARGETS['cpu_share'], True, 'share')
     return rows
 
 
@@ -970,6 +1087,8 @@ def format_report(report: Dict[str, Any]) -> str:
     for method, figures in core['plan'].items():
         out.append(_stat_line(f'plan goal, {method}', figures))
         out.append(_stat_line(f'  per joint, {method}', figures['per_joint']))
+        out.append(_stat_line('  with the sample tables (planner process)',
+                              figures['with_table']))
     for method, figures in core['sample'].items():
         out.append(_stat_line(f'sample setpoint (moving), {method}', figures))
         out.append(_stat_line(f'  at rest, {method}', figures['at_rest']))
@@ -999,8 +1118,10 @@ def _format_ros(ros: Dict[str, Any]) -> List[str]:
                f'{ros["modes_per_joint"]} modes, {ros["method"]}, rate_hz {ros["rate_hz"]:g}; '
                f'probe on {ros["executor"]}, domain {ros["domain_id"]}; '
                f'start-up {ros["startup_s"]:.2f} s; '
-               f'{ros["goals_sent"]} goals, {ros["plans_received"]} plans received)']
+               f'{ros["goals_sent"]} goals and {ros["storm_goals"]} storm goals sent, '
+               f'{ros["plans_received"]} plans received)']
     out.append(_stat_line('goal -> first new setpoint (from rest)', ros['latency']))
+    out.append(_stat_line('  the same with profile auto', ros['auto_latency']))
     breakdown = ros['latency_breakdown']
     out.append(_stat_line('  goal publish -> plan in place',
                           breakdown['goal_to_plan_ready_s']))
@@ -1039,8 +1160,9 @@ def _format_ros(ros: Dict[str, Any]) -> List[str]:
                    f'{grid["trend_s_per_s"] * 1e6:.3f} us/s '
                    f'(accumulated {_time(grid["accumulated_s"])})')
         out.append(_stat_line('    stamp -> received (transport)', figures['transport']))
-        out.append(f'    {"CPU share of the generator process":42s} '
-                   f'{figures["cpu_share"] * 100:.1f} % of one core (probe: '
+        out.append(f'    {"CPU share, % of one core":42s} stream process '
+                   f'{figures["cpu_share"] * 100:.1f} %, planner process '
+                   f'{figures["planner_cpu_share"] * 100:.1f} % (probe: '
                    f'{figures["bench_cpu_share"] * 100:.1f} %)')
     whole = ros.get('whole_run')
     if whole:

@@ -154,7 +154,7 @@ def ruckig_residual(case: Case) -> Tuple[float, float]:
 def _planner(method: str, case: Case, uncertainty: float):
     if method in ('auto', 'auto_shaped'):
         return AutoPlanner(case.limits, (case.mode,), case.tolerance, uncertainty,
-                           optimal=method == 'auto')
+                           optimal=method == 'auto').prepare()
     return MotionPlanner.from_method(method, case.limits, (case.mode,))
 
 

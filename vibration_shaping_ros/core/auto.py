@@ -55,10 +55,11 @@ re-checked too.
 
 The optimal candidate is built first (it usually wins and then prunes most others at once).
 
-Cost: the shaper designs (EI family, numeric for damped modes) are made on construction, 0.1 to
-1 s; a plan then costs the optimal candidate's 9 linear programs (0.1-0.4 s), one simulation
-per unshaped motion reached and plant, the limit search of the fitted candidates reached and
-the re-check: 0.2 to about 1 s in all (`AutoChoice.elapsed_s`, the benchmark's plan ms).
+Cost: the shaper designs (EI family, numeric for damped modes) are made by `prepare()` (on the
+first plan if not called before), 0.1 to 1 s; a plan then costs the optimal candidate's 9
+linear programs (0.1-0.4 s), one simulation per unshaped motion reached and plant, the limit
+search of the fitted candidates reached and the re-check: 0.2 to about 1 s in all
+(`AutoChoice.elapsed_s`, the benchmark's plan ms).
 """
 from __future__ import annotations
 
@@ -310,6 +311,9 @@ class AutoPlanner:
     candidate, which cancels the modes in the reference itself: a replan of its motion
     mid-move (`ShapedMotion.replanned`) continues with plain ruckig and cancels nothing, so
     set it False where goals change during moves. Raises ValueError for bad arguments.
+    Construction only validates and builds the band's plants (cheap): the shaper designs are
+    made by `prepare()`, on the first plan at the latest (a node validates a configuration in
+    its stream process and plans in another).
     """
 
     method = 'auto'
@@ -317,7 +321,7 @@ class AutoPlanner:
     def __init__(self, limits: JointLimits, modes: Sequence[Mode] = (),
                  tolerance: float = 1e-4, uncertainty: float = 0.0,
                  band_points: int = BAND_POINTS, optimal: bool = True) -> None:
-        """Validate, build the band's plants and design the shapers (the costly part)."""
+        """Validate and build the band's plants (the shapers are designed by prepare())."""
         self.limits = limits
         self.modes = tuple(modes)
         tolerance, uncertainty = float(tolerance), float(uncertainty)
@@ -334,10 +338,20 @@ class AutoPlanner:
         self.axes = tuple(FlexibleAxis.from_modes([m.scaled(x) for m in self.modes])
                           for x in self.factors) if self.modes else ()
         self.step = min(default_step(axis) for axis in self.axes) if self.axes else None
-        self._candidates = self._make_candidates()
+        self._designed: Optional[List[Tuple[Candidate, Shaper]]] = None
         self._fallback = MotionPlanner('ruckig', limits, self.modes)
         self._remembered: 'OrderedDict[int, Tuple[ShapedMotion, AutoChoice]]' = OrderedDict()
         self.last_choice: Optional[AutoChoice] = None
+
+    def prepare(self) -> 'AutoPlanner':
+        """Design the shapers of every candidate now (the costly part, done once)."""
+        if self._designed is None:
+            self._designed = self._make_candidates()
+        return self
+
+    @property
+    def _candidates(self) -> List[Tuple[Candidate, Shaper]]:
+        return self.prepare()._designed
 
     @property
     def candidates(self) -> Tuple[Candidate, ...]:
@@ -730,8 +744,9 @@ class AutoPlanner:
             if entry is not None and entry[0] is motion:
                 return entry[1].describe()
         band = f'+-{100.0 * self.uncertainty:.3g} %' if self.uncertainty else 'exact model'
-        return (f'auto (tolerance {self.tolerance:.3g}, {band}, '
-                f'{len(self._candidates)} candidates)')
+        # (the count once prepared: describing never designs)
+        count = '' if self._designed is None else f', {len(self._designed)} candidates'
+        return f'auto (tolerance {self.tolerance:.3g}, {band}{count})'
 
     def worst_settle(self, motion: ShapedMotion) -> Tuple[float, Tuple[float, ...]]:
         """Worst and per-plant settle times (s) of any motion on this planner's band."""

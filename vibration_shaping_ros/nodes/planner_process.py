@@ -23,7 +23,8 @@ its Setup (planners by generation) and a cache of decoded motions, so a restarte
 needs nothing but the current Setup. It exits when the socket closes (the node ended, even by
 SIGKILL) or when its parent changes (checked every PARENT_CHECK_S), so it never outlives the
 node; it runs in a session of its own, so a terminal's Ctrl-C reaches the node only, which
-then closes the socket.
+then closes the socket; and at a lower priority (PLANNER_NICE), so that where both want a
+core the stream gets it.
 
 PlannerProcess (the node's side) starts the child, sends messages, receives the replies on a
 thread of its own, and supervises it: a child that exits, or leaves a request unanswered for
@@ -53,10 +54,13 @@ from vibration_shaping_ros.core.shaped_motion import ShapedMotion, synchronized
 from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory
 
 PARENT_CHECK_S = 0.5
+#: The planner process runs this much nicer than the node (os.nice): where the two compete for
+#: a core, the stream's timer wins (a long plan, profile auto's, takes a core for seconds).
+PLANNER_NICE = 10
 RESTART_PAUSE_S = 0.5  # before a restart after a fault; doubled while faults follow quickly
 RESTART_PAUSE_MAX_S = 8.0
 STOP_TIMEOUT_S = 3.0  # the child has this long to exit once its socket is closed
-START_TIMEOUT_S = 60.0  # a child not ready this long after its start is a fault (imports)
+START_TIMEOUT_S = 60.0  # how long a Setup may take (imports after a start, auto's designs)
 DECODED_CACHE = 256  # decoded motions kept by the planner process
 _ZERO = 1e-12  # |velocity| below which the final planned point is exactly at rest
 
@@ -267,7 +271,11 @@ class PlanningService:
         raise TypeError(f'unexpected message {type(message).__name__}')
 
     def configure(self, setup: Setup) -> Ready:
-        """Plan with `setup` from now on."""
+        """Plan with `setup` from now on; prepare its planners (auto designs its shapers)."""
+        for planner in setup.planners.values():
+            prepare = getattr(planner, 'prepare', None)
+            if prepare is not None:
+                prepare()
         self._setup = setup
         return Ready(setup.generation, os.getpid())
 
@@ -382,6 +390,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the planner process: ``FD PARENT_PID``; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
     descriptor, parent = int(argv[0]), int(argv[1])
+    try:
+        os.nice(PLANNER_NICE)
+    except OSError:  # (not allowed here: plan at the node's priority)
+        pass
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
                      name='parent_watch').start()
     connection = Connection(descriptor)
@@ -398,6 +410,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 # the node's side
 
 
+def _reply_key(message: object) -> Tuple[str, int]:
+    """The key a request and its reply share: (kind, serial or generation)."""
+    if isinstance(message, (Setup, Ready)):
+        return 'setup', message.generation
+    if isinstance(message, (PlanRequest, PlanReply)):
+        return 'plan', message.serial
+    return 'build', message.serial
+
+
 def planner_command() -> List[str]:
     """Return the command line of the planner process (its socket's fd and our pid follow)."""
     return [sys.executable, '-m', 'vibration_shaping_ros.nodes.planner_process']
@@ -408,8 +429,9 @@ class PlannerProcess:
     The planner child process, seen from the node: start, send, receive, supervise, restart.
 
     Replies go to `on_message(message)`, called on this object's reader thread. A child that
-    exits or leaves a request unanswered for `timeout` s (START_TIMEOUT_S for its first
-    reply, while it imports the core) is a fault: `on_fault(reason)` is
+    exits, or answers nothing for longer than the allowance of a message it owes a reply
+    (`timeout` s unless `send` says otherwise; START_TIMEOUT_S for a Setup: imports after a
+    start, the designs of profile auto), is a fault: `on_fault(reason)` is
     called (the child is killed if need be), and the child restarted with the latest Setup,
     after RESTART_PAUSE_S (doubling up to RESTART_PAUSE_MAX_S while faults follow each other
     without a Ready in between). `state` is 'starting' until the first Ready, 'ready' while
@@ -427,7 +449,7 @@ class PlannerProcess:
         self._lock = threading.Lock()  # guards the fields below and serialises the sends
         self._process: Optional[subprocess.Popen] = None
         self._connection: Optional[Connection] = None
-        self._waiting = 0  # requests sent and not answered yet
+        self._owed: Dict[Tuple[str, int], float] = {}  # replies owed -> their allowance (s)
         self._progress = 0.0  # monotonic instant of the last reply (or first wait)
         self._closing = False
         self.state = 'starting'
@@ -467,10 +489,10 @@ class PlannerProcess:
         finally:
             theirs.close()
         self._connection = Connection(ours.detach())
-        self._waiting = 0
-        self._send(self._setup)
+        self._owed = {}
+        self._send(self._setup, max(self._timeout, START_TIMEOUT_S))
 
-    def _send(self, message: object) -> bool:
+    def _send(self, message: object, allowance: float) -> bool:
         """Send `message` (lock held); False if the child cannot take it now."""
         connection = self._connection
         if connection is None:
@@ -479,21 +501,26 @@ class PlannerProcess:
             connection.send(message)
         except (OSError, ValueError):  # closed or broken: the reader reports the fault
             return False
-        if self._waiting == 0:
+        if not self._owed:
             self._progress = time.monotonic()
-        self._waiting += 1
+        self._owed[_reply_key(message)] = allowance
         return True
 
     def configure(self, setup: Setup) -> None:
         """Plan with `setup` from now on (kept for restarts)."""
         with self._lock:
             self._setup = setup
-            self._send(setup)
+            self._send(setup, max(self._timeout, START_TIMEOUT_S))
 
-    def send(self, message: object) -> bool:
-        """Send a request; False if the child is not ready (nothing sent)."""
+    def send(self, message: object, allowance: Optional[float] = None) -> bool:
+        """
+        Send a request; False if the child is not ready (nothing sent).
+
+        `allowance` (s, default `timeout`): how long the child may take to answer it.
+        """
         with self._lock:
-            return self.state == 'ready' and self._send(message)
+            return self.state == 'ready' and self._send(
+                message, self._timeout if allowance is None else allowance)
 
     def close(self) -> None:
         """Close the socket (the child exits), wait for it (kill it if it lingers)."""
@@ -524,13 +551,14 @@ class PlannerProcess:
                 if self._closing:
                     return
                 connection, process = self._connection, self._process
-                waiting, progress = self._waiting, self._progress
+                limit = max(self._owed.values(), default=None)
+                progress = self._progress
             reason = None
             try:
                 if connection.poll(0.1):
                     message = connection.recv()
                     with self._lock:
-                        self._waiting = max(0, self._waiting - 1)
+                        self._owed.pop(_reply_key(message), None)
                         self._progress = time.monotonic()
                         if isinstance(message, Ready) and message.generation == \
                                 self._setup.generation:
@@ -538,9 +566,9 @@ class PlannerProcess:
                             self._pause = RESTART_PAUSE_S
                     self._on_message(message)
                     continue
-                if waiting and time.monotonic() - progress > self._limit():
+                if limit is not None and time.monotonic() - progress > limit:
                     reason = (f'planner process {process.pid} hung (no reply for '
-                              f'{self._limit():g} s); killed')
+                              f'{limit:g} s); killed')
                     process.kill()
                 elif process.poll() is not None:
                     reason = f'planner process {process.pid} exited (status {process.returncode})'
@@ -552,10 +580,6 @@ class PlannerProcess:
                 reason = f'planner process {process.pid} exited (status {status})'
             if reason is not None:
                 self._fault(reason)
-
-    def _limit(self) -> float:
-        """How long (s) a request may go unanswered: longer until the child is first ready."""
-        return self._timeout if self.state == 'ready' else max(self._timeout, START_TIMEOUT_S)
 
     def _fault(self, reason: str) -> None:
         """Record the fault, tell the node, restart the child (after a pause) until it runs."""

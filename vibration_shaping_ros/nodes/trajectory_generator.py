@@ -35,11 +35,11 @@ stream samples the previous motion, which the replanned one continues exactly. A
 ready too late (the stream already sampled its instant) is dropped and its goals are planned
 again with a longer look-ahead.
 
-The planner process may fail: if it exits, or leaves a request unanswered for PLANNER_TIMEOUT
-s, it is killed and restarted (nodes/planner_process.py, PlannerProcess). Meanwhile the stream
-goes on (it holds or finishes the motions it has), /diagnostics reports the fault, and goals
-are refused with the reason until the planner is back. Goals received while the planner
-starts up wait for it.
+The planner process may fail: if it exits, or leaves a request unanswered for PLANNER_TIMEOUT s
+(more with profile auto), it is killed and restarted (nodes/planner_process.py,
+PlannerProcess). Meanwhile the stream goes on (it holds or finishes the motions it has),
+/diagnostics reports the fault, and goals are refused with the reason until the planner is
+back. Goals received while the planner starts up wait for it.
 
 Time: the motions are planned on a local axis, seconds since the clock reading at start-up
 (`time_origin_ns`; `stamp_time` converts a stamp), so that every instant is resolved to far
@@ -95,8 +95,11 @@ LOOKAHEAD_MAX = 0.5  # s
 LOOKAHEAD_FACTOR = 2.0  # look-ahead / the last round trip to the planner
 LOOKAHEAD_DECAY = 0.9  # per plan, down to LOOKAHEAD_FACTOR x the round trip
 #: A request the planner process leaves unanswered this long (s) is a hang: it is killed and
-#: restarted. Generous: profile auto plans a joint in up to about a second.
-PLANNER_TIMEOUT = 10.0
+#: restarted. With profile auto a batch may take AUTO_PLAN_TIMEOUT more per joint (an auto
+#: plan takes tens of ms to a second or two); a Setup (parameter change) up to
+#: planner_process.START_TIMEOUT_S (auto designs its shapers then).
+PLANNER_TIMEOUT = 5.0
+AUTO_PLAN_TIMEOUT = 10.0
 #: The planner process's command line (None: planner_process.planner_command()).
 PLANNER_COMMAND: Optional[Sequence[str]] = None
 #: ~/planned_trajectory is built when no goal waits for the planner, or once it has been
@@ -344,7 +347,9 @@ class TrajectoryGenerator(Node):
                           for name, (position, _) in pending.items())
             request = PlanRequest(self._request_serial, self._generation, now,
                                   now + self._lookahead, items)
-            if planner.send(request):
+            allowance = PLANNER_TIMEOUT + (AUTO_PLAN_TIMEOUT * len(items)
+                                           if self._config.profile == 'auto' else 0.0)
+            if planner.send(request, allowance):
                 self._in_flight = _Batch(request.serial, request.generation, pending, count,
                                          now, self._lookahead)
             else:  # the planner just failed: its fault handler refuses these goals
