@@ -12,7 +12,6 @@ import signal
 import subprocess
 import sys
 import time
-import warnings
 
 if 'OPENBLAS_NUM_THREADS' not in os.environ:
     # Effective only before numpy loads: BLAS threads make the small matrix exponentials of
@@ -683,28 +682,34 @@ def test_node_with_the_trajectory_generator(rclpy_context):
                        np.array(m.points[0].velocities), np.array(m.points[0].accelerations))
               for stamp, m in zip(stamps_all[first:], harness.setpoints[first:])]
     assert points[0].time_ns <= start_ns and np.all(points[0].velocities == 0.0)
-    # On a loaded machine the generator's timer skips periods: the setpoints it did send are
-    # still simulated exactly, but then they sample the motion too coarsely to compare with it.
-    regular = np.max(np.diff([p.time_ns for p in points])) < 10 * MS
+    # At the instants actually stamped (a loaded machine skips periods: whatever they are),
+    # the setpoints are the plan (the core's own evaluation there), and the simulator's
+    # deflection is the plant's driven through the plan's states at those instants.
+    times = np.array([(p.time_ns - origin_ns) / NS for p in points])
+    states = np.array([motions_[name].evaluate(times, 3) for name in NAMES])  # joint, order, k
+    planned = [Setpoint(p.time_ns, states[:, 0, k], states[:, 1, k], states[:, 2, k])
+               for k, p in enumerate(points)]
+    for point, plan in zip(points, planned):
+        for field in ('positions', 'velocities', 'accelerations'):
+            np.testing.assert_allclose(getattr(point, field), getattr(plan, field), rtol=0,
+                                       atol=1e-9)
     window = [m for m in harness.deflection
               if points[0].time_ns <= stamps_ns([m])[0] <= points[-1].time_ns]
     stamps = stamps_ns(window)
+    assert len(stamps) > 100
+    # Where the stream kept its rate, the continuous motion too (500 Hz simulation costs little).
+    regular = np.max(np.diff([p.time_ns for p in points])) < 10 * MS
     origin = (points[0].time_ns - origin_ns) / NS  # generator motion time of the first point
     for joint, (name, axis) in enumerate(zip(NAMES, plant_axes())):
         simulated = np.array([m.position[joint] for m in window])
-        expected = predicted_deflection(axis, points, joint, stamps)
+        expected = predicted_deflection(axis, planned, joint, stamps)
         assert np.max(np.abs(expected)) > 1e-3
         np.testing.assert_allclose(simulated, expected, rtol=0, atol=EXACT)
-        if not regular:
-            continue
-        continuous = continuous_deflection(axis, motions_[name],
-                                           (stamps - points[0].time_ns) / NS,
-                                           offset=origin, t_after=1.0)
-        # sampling at 500 Hz costs little
-        assert np.max(np.abs(simulated - continuous)) < 5e-3 * np.max(np.abs(continuous))
-    if not regular:
-        warnings.warn('the generator skipped periods (machine overloaded): the comparison with '
-                      'the continuous motion was left out')
+        if regular:
+            continuous = continuous_deflection(axis, motions_[name],
+                                               (stamps - points[0].time_ns) / NS,
+                                               offset=origin, t_after=1.0)
+            assert np.max(np.abs(simulated - continuous)) < 5e-3 * np.max(np.abs(continuous))
 
 
 def test_node_gap_restart_and_no_blow_up(rclpy_context, tmp_path):
