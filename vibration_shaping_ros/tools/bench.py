@@ -787,6 +787,9 @@ class RosBench:
         from sensor_msgs.msg import JointState
 
         rng = random.Random(11)
+        # (a mark: the goal before it is compared with its plan up to here only)
+        self.goal_log.append({'kind': 'storm', 'mark': len(self.records),
+                              'mono': time.monotonic_ns(), 'wall': time.time_ns()})
         start = time.monotonic()
         while True:
             due = start + self.storm_goals / STORM_RATE_HZ
@@ -871,7 +874,7 @@ def analyse_ros(bench: RosBench, raw: Dict[str, Any]) -> Dict[str, Any]:
             figures['moving_share'] = float(np.mean(changing))
         windows[name] = figures
     result['windows'] = windows
-    result['goals_sent'] = len(bench.goal_log)
+    result['goals_sent'] = sum(goal['kind'] != 'storm' for goal in bench.goal_log)
     result['storm_goals'] = raw['storm_goals']
     result['whole_run'] = timer_grid(stamp, period) if len(stamp) > 16 else {}
 
@@ -879,7 +882,9 @@ def analyse_ros(bench: RosBench, raw: Dict[str, Any]) -> Dict[str, Any]:
     result['plans_received'] = len(plans)
     # Match each goal with its plan: the first plan stamped (planned, at the generator) after
     # the goal was published; a plan built later for earlier motions (the generator defers
-    # ~/planned_trajectory while goals wait) is stamped before.
+    # ~/planned_trajectory while goals wait) is stamped before. The stream up to the next goal
+    # (or the storm) is compared with the last plan stamped before that: the one that holds
+    # every motion of this goal (a plan deferred during a goal's planning may precede it).
     plan_starts = np.array([plan['start_ns'] for plan in plans], dtype=np.int64)
     latencies, to_ready, ready_to_stamp, setpoint_transport, first_steps = [], [], [], [], []
     auto_latencies = []
@@ -887,10 +892,15 @@ def analyse_ros(bench: RosBench, raw: Dict[str, Any]) -> Dict[str, Any]:
     offsets_by_goal: List[np.ndarray] = []
     errors: List[float] = []
     for number, goal in enumerate(bench.goal_log):
-        following = bench.goal_log[number + 1]['mark'] if number + 1 < len(bench.goal_log) \
-            else len(records)
+        if goal['kind'] == 'storm':
+            continue
+        after = bench.goal_log[number + 1] if number + 1 < len(bench.goal_log) else None
+        following = after['mark'] if after is not None else len(records)
         choice = np.flatnonzero(plan_starts > goal['wall'])
         plan = plans[choice[0]] if choice.size else None
+        if after is not None:
+            choice = choice[plan_starts[choice] < after['wall']]
+        final = plans[choice[-1]] if choice.size else None
         first = None
         if goal['kind'] in ('latency', 'auto'):  # from rest: the first setpoint that moves
             hold = goal['hold']
@@ -913,8 +923,8 @@ def analyse_ros(bench: RosBench, raw: Dict[str, Any]) -> Dict[str, Any]:
                     skipped.append(min(1.0, max(0.0, ((stamp[first] - plan['start_ns']) * 1e-9
                                                       - bench.period)
                                                 / max(plan['offsets'][-1], bench.period))))
-        if plan is not None and len(plan['offsets']):
-            offsets, error = _against_plan(plan, stamp[goal['mark']:following],
+        if final is not None and len(final['offsets']):
+            offsets, error = _against_plan(final, stamp[goal['mark']:following],
                                            positions[goal['mark']:following])
             if offsets.size:
                 offsets_by_goal.append(offsets)
