@@ -406,18 +406,31 @@ def _process_tree(pid: int) -> List[int]:
     return tree
 
 
-def cpu_seconds(pid: int, descendants: bool = True) -> float:
-    """User + system CPU time (s) of a process (and its descendants), from /proc/<pid>/stat."""
+def cpu_seconds_split(pid: int) -> Tuple[float, float]:
+    """
+    User + system CPU time (s) of a process and of its descendants, from /proc/<pid>/stat.
+
+    Each process's stat is read once, so the two add up to the tree's time at one reading.
+    """
     ticks = os.sysconf('SC_CLK_TCK')
-    total = 0
-    for member in _process_tree(pid) if descendants else [pid]:
+    own = descendants = 0
+    for member in _process_tree(pid):
         try:
             with open(f'/proc/{member}/stat') as stream:
                 fields = stream.read().rsplit(')', 1)[1].split()
         except OSError:
             continue
-        total += int(fields[11]) + int(fields[12])  # utime, stime (fields 14, 15)
-    return total / ticks
+        used = int(fields[11]) + int(fields[12])  # utime, stime (fields 14, 15)
+        if member == pid:
+            own += used
+        else:
+            descendants += used
+    return own / ticks, descendants / ticks
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time (s) of a process and its descendants."""
+    return sum(cpu_seconds_split(pid))
 
 
 def _cdr_stamp_ns(data: bytes) -> int:
@@ -818,15 +831,15 @@ class RosBench:
     def _window(self, body: Callable[[], None], pid: int) -> Dict[str, Any]:
         """Run `body`; the records it spans and the CPU shares of the processes meanwhile."""
         first = len(self.records)
-        stream0, tree0, wall0 = cpu_seconds(pid, False), cpu_seconds(pid), time.monotonic()
+        (stream0, planner0), wall0 = cpu_seconds_split(pid), time.monotonic()
         own0 = time.process_time()
         body()
-        stream1, tree1, wall1 = cpu_seconds(pid, False), cpu_seconds(pid), time.monotonic()
+        (stream1, planner1), wall1 = cpu_seconds_split(pid), time.monotonic()
         own1 = time.process_time()
         wall = wall1 - wall0
         return {'first': first, 'last': len(self.records),
                 'cpu_share': (stream1 - stream0) / wall,  # the stream process alone
-                'planner_cpu_share': ((tree1 - stream1) - (tree0 - stream0)) / wall,
+                'planner_cpu_share': (planner1 - planner0) / wall,  # its descendants
                 'bench_cpu_share': (own1 - own0) / wall,
                 'wall_s': wall}
 
