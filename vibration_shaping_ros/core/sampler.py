@@ -26,6 +26,7 @@ import weakref
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .reference import DEGREE, derivatives_at
 from .smoothing import MAX_ORDERS, SmoothingFilter
 
 PHI_TERMS = 16
@@ -58,6 +59,16 @@ class SampledMotion(Protocol):
         """Return the instants where a derivative may jump, sorted."""
 
 
+class _Taylor:
+    """Taylor data of every interval of a sampler, filled on demand (rows and one array)."""
+
+    __slots__ = ('rows', 'array')
+
+    def __init__(self, count: int) -> None:
+        self.rows: List[Optional[Row]] = [None] * count
+        self.array = np.full((count, MAX_ORDERS), np.nan)
+
+
 def phi_3_to_6(x: float) -> Tuple[float, float, float, float]:
     """Return phi_3(x) .. phi_6(x) for |x| <= 1 (series + the exact recurrence)."""
     phi6 = 0.0
@@ -80,14 +91,17 @@ class MotionSampler:
     """
 
     def __init__(self, motion: SampledMotion, starts: List[float], centers: List[float],
-                 rows: Optional[List[Optional[Row]]] = None) -> None:
+                 taylor: Optional[_Taylor] = None) -> None:
         # A weak reference: the motion keeps its sampler (ShapedMotion.sampler), and a strong
         # one back would make every motion a reference cycle, freed only by the cyclic GC.
         self._motion = weakref.ref(motion)
         self._starts = starts  # interval starts (s), increasing
         self._centers = centers  # expansion point of each interval (s)
+        self._start_array = np.array(starts)
+        self._center_array = np.array(centers)
         # Taylor data about each centre, shared with delayed copies (a shift leaves them alone)
-        self._rows = rows if rows is not None else [None] * len(centers)
+        self._taylor = taylor if taylor is not None else _Taylor(len(centers))
+        self._rows = self._taylor.rows
         self.decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
         self.end_time = float(motion.end_time)
         self.start_sample: Sample = (float(motion.start_position), 0.0, 0.0, 0.0)
@@ -108,7 +122,7 @@ class MotionSampler:
     def delayed(self, motion: SampledMotion, delay: float) -> 'MotionSampler':
         """Return the sampler of `motion`, this sampler's motion started `delay` s later."""
         return MotionSampler(motion, [start + delay for start in self._starts],
-                             [center + delay for center in self._centers], self._rows)
+                             [center + delay for center in self._centers], self._taylor)
 
     def __len__(self) -> int:
         """Return the number of intervals."""
@@ -121,8 +135,66 @@ class MotionSampler:
             raise RuntimeError('the motion of this sampler no longer exists')
         taylor = motion.evaluate([self._centers[index]], MAX_ORDERS)[:, 0] * _SCALE
         row = tuple(taylor.tolist())
+        self._taylor.array[index] = taylor
         self._rows[index] = row
         return row
+
+    def _fill(self, indices: np.ndarray) -> None:
+        """Compute the missing Taylor data of the intervals `indices`, in one evaluation."""
+        missing = indices[np.isnan(self._taylor.array[indices, 0])]
+        if not missing.size:
+            return
+        missing = np.unique(missing)
+        motion = self._motion()
+        if motion is None:
+            raise RuntimeError('the motion of this sampler no longer exists')
+        taylor = motion.evaluate(self._center_array[missing], MAX_ORDERS).T * _SCALE
+        self._taylor.array[missing] = taylor
+        for index, row in zip(missing.tolist(), taylor.tolist()):
+            self._rows[index] = tuple(row)
+
+    def derivatives(self, times: np.ndarray, orders: int = 4, left: bool = False,
+                    anchors: Optional[np.ndarray] = None) -> np.ndarray:
+        """
+        Return derivatives 0..orders-1 (orders <= MAX_ORDERS) at `times`: (orders, n).
+
+        Vectorised and exact like `state`. Each time is evaluated on the analytic piece of
+        the interval that holds its anchor (by default the time itself): the interval from
+        the anchor on (right-continuous, as `state`), or with `left` the one up to it, which
+        gives the limit from the left at an event; a piece evaluated a little outside its
+        interval is its analytic continuation. Anchors before the first interval or from
+        `end_time` on (after it, with `left`) give the rest there.
+        """
+        if not 1 <= orders <= MAX_ORDERS:
+            raise ValueError(f'orders must be 1..{MAX_ORDERS}, got {orders}')
+        times = np.asarray(times, dtype=float)
+        anchors = times if anchors is None else np.asarray(anchors, dtype=float)
+        index = np.searchsorted(self._start_array, anchors, side='left' if left else 'right') - 1
+        after = anchors > self.end_time if left else anchors >= self.end_time
+        inside = (index >= 0) & ~after
+        values = np.zeros((orders, len(times)))
+        values[0] = np.where(after, self.end_sample[0], self.start_sample[0])
+        if not inside.any():
+            return values
+        used = index[inside]
+        self._fill(used)
+        rows = self._taylor.array[used]  # a_0..a_5 = y^(n)(c) / n!, y^(6)(c)
+        tau = times[inside] - self._center_array[used]
+        # the polynomial part (its 6th derivative is 0), then b tau^6 phi_6(-s tau) and the
+        # derivatives of the latter, tau^(6-k) phi_(6-k)(-s tau)
+        polynomial = derivatives_at(rows[:, :DEGREE + 1], tau, min(orders, DEGREE + 1))
+        values[:min(orders, DEGREE + 1), inside] = polynomial
+        if self.decay:
+            x = -self.decay * tau
+            phis = [None] * 7  # phi_k(x) = 1 / k! + x phi_(k+1)(x); phi_0 = e^x
+            phis[3:] = phi_3_to_6(x)
+            for k in (2, 1, 0):
+                phis[k] = 1.0 / math.factorial(k) + x * phis[k + 1]
+        else:
+            phis = [1.0 / math.factorial(k) for k in range(7)]
+        for order in range(orders):
+            values[order, inside] += rows[:, 6] * tau ** (6 - order) * phis[6 - order]
+        return values
 
     def state(self, time: float) -> Sample:
         """Return (position, velocity, acceleration, jerk) at `time` (s)."""

@@ -1,0 +1,317 @@
+"""
+Tests of core/controller_points.py: what a joint_trajectory_controller makes of the points.
+
+The controller is test/jtc.py, our own port of ros2_controllers' interpolation
+(joint_trajectory_controller/src/trajectory.cpp) and message validation
+(joint_trajectory_controller/src/joint_trajectory_controller.cpp), in the source's own form and
+double arithmetic. The motion it is compared with is ShapedMotion.evaluate (not the sampler the
+points are computed with). Over hypothesis-drawn goals of the example arm (config/small_arm.yaml),
+methods (every profile but auto, every shaper), replans and message start instants:
+
+- the message passes the controller's validation;
+- the controller's interpolation equals the motion within 1e-7 of each joint's range of motion;
+- its velocity, acceleration and jerk (exact peaks of every segment) hold the limits within
+  LIMIT_TOLERANCE plus jtc.rounding_floor, what double rounding does on the segment (negligible
+  from a few milliseconds on; shorter segments come from events of different joints closer
+  than that);
+- in exact arithmetic, it differs from the motion by at most the points' error_bound (plus
+  the rounding floor): the bound is honest;
+- and the points are fewer than the uniform grid's at 500 Hz.
+The uniform grid of the previous planned_trajectory fails the limit check (the test can fail).
+"""
+from __future__ import annotations
+
+import math
+
+from hypothesis import given, strategies as st
+from hypothesis_settings import example_settings as _settings
+import jtc
+from node_harness import load_config, NAMES
+import numpy as np
+import pytest
+
+from vibration_shaping_ros.core.controller_points import controller_points, ControllerPoints
+from vibration_shaping_ros.core.hermite import CUBIC, interpolant, PEANO, QUINTIC
+from vibration_shaping_ros.core.limits import JointLimits, Mode
+from vibration_shaping_ros.core.methods import MotionPlanner, PROFILES
+from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE
+from vibration_shaping_ros.core.shapers import SHAPER_NAMES
+
+POSITION_TARGET = 1e-7  # of each joint's range of motion
+STAMP_NS = 1_000_000_000  # header.stamp of the messages built here (nonzero: absolute)
+
+
+def arm():
+    """(limits, modes) of each joint of the example arm, in NAMES order."""
+    joints = load_config()['/**']['ros__parameters']['joints']
+    result = []
+    for name in NAMES:
+        joint = joints[name]
+        limits = JointLimits(joint['max_velocity'], joint['max_acceleration'],
+                             joint['max_jerk'], joint['min_position'], joint['max_position'])
+        modes = tuple(Mode(f, z) for f, z in zip(joint['frequencies_hz'],
+                                                 joint['damping_ratios']))
+        result.append((limits, modes))
+    return result
+
+
+ARM = arm()
+
+
+def core_values(schedule, times, orders=4):
+    """Evaluate a schedule with ShapedMotion.evaluate, each motion from its valid_from on."""
+    times = np.asarray(times, dtype=float)
+    which = np.searchsorted([motion.valid_from for motion in schedule[1:]], times, side='right')
+    values = np.empty((orders, len(times)))
+    for index in np.unique(which):
+        values[:, which == index] = schedule[index].evaluate(times[which == index], orders)
+    return values
+
+
+def message_points(points: ControllerPoints):
+    """Return the points as the controller receives them (time_from_start in ns)."""
+    accelerations = points.accelerations
+    return [jtc.Point(int(offset), points.positions[k].tolist(),
+                      points.velocities[k].tolist(),
+                      [] if accelerations is None else accelerations[k].tolist())
+            for k, offset in enumerate(points.offsets_ns)]
+
+
+def check_points(schedules, start, points: ControllerPoints, exact_bound=True, strict=True):
+    """
+    Check everything the module promises about `points` of `schedules` from `start`.
+
+    Return, per joint, the largest position error / range and the largest excess of |v|,
+    |a|, |j| over their limits, relative (rounding included); `strict=False` only measures.
+    """
+    received = message_points(points)
+    assert jtc.validate(NAMES, received, NAMES, STAMP_NS, STAMP_NS) is None
+    assert received[0].time_ns == 0
+    end = max(schedule[-1].end_time for schedule in schedules)
+    assert start + received[-1].time_ns * 1e-9 >= end - 1e-12
+    for j, schedule in enumerate(schedules):
+        assert points.positions[-1, j] == schedule[-1].goal
+    assert np.all(points.velocities[-1] == 0.0)
+    dense = np.linspace(start, end, 4001)
+    sampled = [core_values(schedule, dense) for schedule in schedules]
+    ranges = np.array([max(np.ptp(values[0]), 1e-300) for values in sampled])
+    # the core's own evaluation is exact to ~1e-12 of each derivative's peak (test_sampler)
+    evaluation = np.array([1e-11 * np.concatenate([[ranges[j]],
+                                                   np.max(np.abs(values[1:]), axis=1)])
+                           for j, values in enumerate(sampled)]).T  # (4, joints)
+    scales = np.max(np.abs(points.positions), axis=0)
+    limits = np.array([[m.limits.max_velocity, m.limits.max_acceleration, m.limits.max_jerk]
+                       for m in (schedule[-1] for schedule in schedules)]).T
+    controller = jtc.Trajectory(STAMP_NS, received, STAMP_NS, received[0])
+    starts, widths, degree, c = controller.polynomials()  # c (6, segments, joints)
+    assert degree == points.degree
+    floors = np.array([[jtc.rounding_floor(width, scale) for scale in scales]
+                       for width in widths]).transpose(2, 0, 1)  # (3, segments, joints)
+    peaks = jtc.segment_peaks(c, widths[:, None])
+    allowed = limits[:, None, :] * (1.0 + LIMIT_TOLERANCE) + floors
+    if degree == CUBIC:
+        allowed[2] = np.inf
+    excess = peaks - allowed
+    assert np.all(excess <= 0.0) or not strict, np.unravel_index(np.argmax(excess),
+                                                                 excess.shape)
+    worst = np.zeros((2, len(schedules)))  # position error / range; limit excess / limit
+    worst[1] = np.max(peaks / limits[:, None, :], axis=(0, 1)) - 1.0
+    # inside each segment: one-sided (the motion's jerk jumps at its ends)
+    fractions = np.array([0.0, 1e-3, 0.25, 0.5, 0.75, 1.0 - 1e-3, 1.0])
+    local = widths[:, None] * fractions[None, :]  # (segments, samples)
+    ours = jtc.derivatives(c[:, :, :, None], local[:, None, :])[0].astype(float)
+    times = start + (starts - STAMP_NS)[:, None] * 1e-9 + local
+    exact = None
+    if exact_bound:
+        _, _, _, c_exact = jtc.Trajectory(STAMP_NS, received, STAMP_NS, received[0],
+                                          np.longdouble).polynomials()
+        exact = jtc.derivatives(c_exact[:, :, :, None],
+                                local[:, None, 1:-1].astype(np.longdouble)).astype(float)
+    for j, schedule in enumerate(schedules):
+        motion = core_values(schedule, times.ravel()).reshape((4,) + times.shape)
+        error = np.abs(ours[:, j] - motion[0]) / ranges[j]
+        assert np.all(error <= POSITION_TARGET) or not strict, (NAMES[j], np.max(error))
+        worst[0, j] = float(np.max(error))
+        if exact is None:
+            continue
+        deviation = np.abs(exact[:, :, j] - motion[:, :, 1:-1])  # (4, segments, samples)
+        bound = points.error_bound[:, j, None, None] + evaluation[:, j, None, None]
+        bound = bound + np.concatenate([np.full((1, len(widths)), 64 * np.spacing(scales[j])),
+                                        floors[:, :, j]])[:, :, None]
+        assert np.all(deviation <= bound * (1 + 1e-9)), (NAMES[j], np.max(deviation / bound,
+                                                                          axis=(1, 2)))
+    return worst
+
+
+@st.composite
+def arm_motions(draw, profiles=PROFILES, shapers=SHAPER_NAMES):
+    """Schedules of the arm's joints (some replanned once or twice) and a message start."""
+    profile = draw(st.sampled_from(profiles))
+    shaper = draw(st.sampled_from(shapers))
+    schedules = []
+    replan = draw(st.floats(0.0, 1.5))
+    starts = [0.0]
+    for limits, modes in ARM:
+        planner = MotionPlanner(profile, limits, modes, shaper)
+        low, high = limits.min_position, limits.max_position
+        # (the core plans moves shorter than 1e-12 as none: no goals that close to the start)
+        positions = st.one_of(st.just(0.0), st.floats(low, high).filter(lambda g: abs(g) > 1e-6))
+        goal = draw(positions)
+        motion = planner.plan(0.0, goal, 0.0)
+        schedule = [motion]
+        for _ in range(draw(st.integers(0, 2))):
+            instant = replan + draw(st.floats(0.0, 0.05))
+            if instant >= schedule[-1].end_time:
+                break
+            schedule.append(schedule[-1].replanned(instant, draw(positions)))
+            starts.append(schedule[-1].valid_from)
+        schedules.append(schedule)
+    start = draw(st.sampled_from(starts)) - draw(st.sampled_from([0.0, 0.0123456789]))
+    return f'{profile}+{shaper}', schedules, max(0.0, start)
+
+
+@_settings(40)
+@given(arm_motions())
+def test_the_controller_executes_the_motion(case):
+    method, schedules, start = case
+    points = controller_points(schedules, start)
+    check_points(schedules, start, points)
+    end = max(schedule[-1].end_time for schedule in schedules)
+    assert len(points.offsets_ns) <= max(2, math.ceil((end - start) * 500.0) + 1)
+
+
+def uniform_points(schedules, start, rate_hz=500.0) -> ControllerPoints:
+    """Sample the motion every 1 / rate_hz from start: the previous ~/planned_trajectory."""
+    end = max(schedule[-1].end_time for schedule in schedules)
+    count = max(1, math.ceil((end - start) * rate_hz - 1e-9))
+    offsets = np.rint(np.arange(count + 1) / rate_hz * 1e9).astype(np.int64)
+    times = start + offsets * 1e-9
+    states = np.array([core_values(schedule, times, 3) for schedule in schedules])
+    return ControllerPoints(offsets, times, states[:, 0].T, states[:, 1].T, states[:, 2].T,
+                            QUINTIC, np.zeros((4, len(schedules))))
+
+
+@pytest.mark.parametrize('method', ['damped_jerk+zv', 'ruckig+zvd', 'jerk_limited+none'])
+def test_the_uniform_grid_breaks_the_jerk_limit_and_the_points_do_not(method):
+    profile, shaper = method.split('+')
+    schedules = [[MotionPlanner(profile, limits, modes, shaper).plan(0.0, goal, 0.0)]
+                 for (limits, modes), goal in zip(ARM, [0.9, -0.4, -0.5, 0.6])]
+    with pytest.raises(AssertionError):
+        check_points(schedules, 0.0, uniform_points(schedules, 0.0), exact_bound=False)
+    uniform = check_points(schedules, 0.0, uniform_points(schedules, 0.0), exact_bound=False,
+                           strict=False)
+    points = controller_points(schedules, 0.0)
+    worst = check_points(schedules, 0.0, points)
+    assert np.max(uniform[1]) > 0.01 and np.max(worst[1]) < 1e-4  # (rounding floor included)
+    assert len(points.offsets_ns) < len(uniform_points(schedules, 0.0).offsets_ns) / 2
+
+
+def test_points_of_a_motion_at_rest_and_of_cubic_profiles():
+    limits, modes = ARM[2]
+    hold = MotionPlanner('ruckig', limits, modes).hold(0.3, 0.0)
+    points = controller_points([[hold]], 5.0)
+    assert points.offsets_ns.tolist() == [0]
+    assert points.positions[:, 0].tolist() == [0.3]
+    for profile in ('cubic', 'trapezoid'):
+        schedules = [[MotionPlanner(profile, limits, modes, shaper).plan(0.0, goal, 0.0)]
+                     for (limits, modes), goal, shaper in zip(ARM, [0.9, -0.4, -0.5, 0.6],
+                                                              ['zv', 'none', 'zvd', 'none'])]
+        points = controller_points(schedules, 0.0)
+        assert points.degree == CUBIC and points.accelerations is None  # a jumps: cubic
+        check_points(schedules, 0.0, points)
+
+
+# ---- the interpolation and its error bound (hermite.py) ---------------------------------------
+
+def test_interpolant_is_the_controllers_polynomial():
+    """Core's normalised Hermite form = the controller's own formula (two implementations)."""
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        p0, p1, v0, v1, a0, a1 = rng.normal(size=6)
+        h = 10.0 ** rng.uniform(-3, 0.5)
+        for degree, accelerations in ((QUINTIC, True), (CUBIC, False)):
+            a = jtc.Point(0, [p0], [v0], [a0] if accelerations else [])
+            b = jtc.Point(0, [p1], [v1], [a1] if accelerations else [])
+            found, theirs = jtc.coefficients(a, b, h, np.longdouble)
+            assert found == degree
+            ours = interpolant(degree, p1 - p0, v0, a0, v1, a1, h)
+            ours[0] += p0
+            np.testing.assert_allclose(ours, theirs[:, 0].astype(float), rtol=1e-9, atol=1e-9)
+
+
+def _peano_kernel(degree, k, t, u):
+    """d^k/dt^k K(t, u), K the Peano kernel of the degree-d Hermite interpolant on [0, 1]."""
+    order = degree + 1
+    plus = np.maximum(t[:, None] - u[None, :], 0.0)
+    g = math.perm(order - 1, k) * plus ** (order - 1 - k)
+    # the interpolant of (x - u)_+^(order - 1): data at x = 1 (all zero at x = 0)
+    one = 1.0 - u
+    if degree == QUINTIC:
+        data = (one ** 5, 0 * u, 0 * u, 5 * one ** 4, 20 * one ** 3)
+    else:
+        data = (one ** 3, 0 * u, 0 * u, 3 * one ** 2, 0 * u)
+    c = interpolant(degree, data[0], data[1], data[2], data[3], data[4], 1.0)  # (n_u, 6)
+    powers = np.array([math.perm(i, k) * t ** max(i - k, 0) if i >= k else 0 * t
+                       for i in range(6)])  # (6, n_t)
+    return (g - powers.T @ c.T) / math.factorial(order - 1)
+
+
+@pytest.mark.parametrize('degree, orders', [(QUINTIC, 4), (CUBIC, 3)])
+def test_peano_constants_are_the_sharp_bounds(degree, orders):
+    """max_t int |K_k(t, u)| du = PEANO[k] (brute force): the bound holds and is reached."""
+    u = (np.arange(3000) + 0.5) / 3000
+    t = np.linspace(0.0, 1.0, 801)
+    for k in range(orders):
+        integral = np.abs(_peano_kernel(degree, k, t, u)).mean(axis=1)
+        assert np.max(integral) == pytest.approx(PEANO[degree][k], rel=2e-3)
+
+
+def test_peano_bound_holds_for_an_exponential():
+    """The quintic through e^{-s t} stays within PEANO[k] max|f^(6)| h^(6-k), nearly reached."""
+    s, h = 7.0, 0.3
+    f = [(-s) ** n for n in range(7)]  # derivatives at 0 (times e^{-s t})
+    e = math.exp(-s * h)
+    c = interpolant(QUINTIC, e - 1.0, f[1], f[2], f[1] * e, f[2] * e, h)
+    c[0] = 1.0
+    t = np.linspace(0.0, h, 2001)
+    powers = [(-s) ** k * np.exp(-s * t) for k in range(4)]
+    polynomial = np.polynomial.Polynomial(c)
+    for k in range(4):
+        error = np.max(np.abs(powers[k] - polynomial.deriv(k)(t)))
+        bound = PEANO[QUINTIC][k] * s ** 6 * h ** (6 - k)
+        assert error <= bound and error >= 0.2 * bound, (k, error, bound)
+
+
+# ---- the controller port itself ---------------------------------------------------------------
+
+def test_port_samples_like_the_controller():
+    """Before the first point, on segments (linear/cubic/quintic), after the last point."""
+    points = [jtc.Point(100, [1.0], [0.0], [0.0]), jtc.Point(300, [2.0], [0.0], [0.0]),
+              jtc.Point(400, [2.5])]
+    trajectory = jtc.Trajectory(1000, points, 1050, jtc.Point(0, [0.0]))
+    assert trajectory.sample(1000) is None  # before the controller took the message
+    # from its state at 1050 to the first point at 1100 (zeros for v, a): quintic
+    halfway = trajectory.sample(1075)
+    assert halfway[0, 0] == pytest.approx(0.5) and halfway[1, 0] == pytest.approx(1.875e9 / 50)
+    assert trajectory.sample(1200)[0, 0] == pytest.approx(1.5)  # quintic, symmetric
+    # the last segment: its end point has positions only -> linear
+    values = trajectory.sample(1350)
+    assert values[0, 0] == pytest.approx(2.25) and values[1, 0] == pytest.approx(0.5e9 / 100)
+    assert trajectory.sample(10 ** 6)[:, 0].tolist() == [2.5, 0.0, 0.0]  # holds the last
+
+
+def test_port_validates_like_the_controller():
+    names = ['a', 'b']
+    good = [jtc.Point(0, [0.0, 0.0]), jtc.Point(10, [1.0, 1.0], [0.0, 0.0])]
+    assert jtc.validate(names, good, names) is None
+    assert 'match' in jtc.validate(['a'], good, names)
+    assert 'Empty trajectory' in jtc.validate(names, [], names)
+    assert "doesn't match" in jtc.validate(['a', 'c'], good, names)
+    moving = [jtc.Point(0, [0.0, 0.0]), jtc.Point(10, [1.0, 1.0], [0.0, 1e-6])]
+    assert 'not zero' in jtc.validate(names, moving, names)
+    late = [jtc.Point(10, [0.0, 0.0]), jtc.Point(10, [1.0, 1.0])]
+    assert 'strictly increasing' in jtc.validate(names, late, names)
+    short = [jtc.Point(0, [0.0])]
+    assert 'Mismatch' in jtc.validate(names, short, names)
+    assert 'past' in jtc.validate(names, good, names, stamp_ns=5, now_ns=100)
+    assert jtc.validate(names, good, names, stamp_ns=5, now_ns=15) is None

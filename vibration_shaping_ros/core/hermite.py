@@ -1,0 +1,106 @@
+"""
+Hermite interpolation between two trajectory points, as a joint_trajectory_controller does it.
+
+Between two points (t0; p0, v0, a0) and (t1; p1, v1, a1), h = t1 - t0, a ros2_control
+joint_trajectory_controller runs (ros2_controllers, joint_trajectory_controller/src/
+trajectory.cpp, Trajectory::interpolate_between_points):
+- the quintic matching position, velocity and acceleration at both ends, when both points give
+  velocities and accelerations;
+- the cubic matching position and velocity, when both give velocities (but not both
+  accelerations);
+- the straight line through both positions otherwise.
+
+`interpolant` returns that polynomial as ascending coefficients in the local time u = t - t0,
+relative to p0 (c_0 = 0): the layout of reference.PiecewiseReference.
+
+Error (Peano kernel). For f of class C^(d+1) on [t0, t1] (d = 3 or 5, m = (d + 1) / 2) and H
+its interpolant of degree d, e = f - H = f^(d+1)(xi) (t - t0)^m (t - t1)^m / (d + 1)!, and
+e^(k)(t) = h^(d+1-k) int K_k(s, u) f^(d+1) du with the Peano kernel K_k. The largest
+int |K_k(s, u)| du over s equals the error for f^(d+1) = 1 (test_controller_points.py checks it
+by brute force, for the derivatives the tests use), so
+
+    |e^(k)(t)| <= PEANO[d][k] max |f^(d+1)| h^(d + 1 - k),
+    PEANO[d][k] = max_{s in [0, 1]} |d^k/ds^k s^m (s - 1)^m| / (d + 1)!
+
+and the bound is sharp: for the quintic 1/46080, sqrt(5)/30000, 1/1920 and 1/120 in position,
+velocity, acceleration and jerk.
+
+A polynomial whose data are zero but at one end, (dp, dv, da) there, is dp b_0(s) + dv h b_1(s)
++ da h^2 b_2(s) in s = (t - t0) / h (or its mirror image); END_PEAKS[d][m, k] is the peak over
+[0, 1] of |d^k b_m / ds^k|, so its k-th derivative is at most sum_m |d_m| h^(m - k) END_PEAKS.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.polynomial import Polynomial
+
+# Rows: coefficients of s^1..s^5 from (p1 - p0, v0 h, a0 h^2, v1 h, a1 h^2) (s = u / h).
+_QUINTIC = np.array([[0.0, 1.0, 0.0, 0.0, 0.0],
+                     [0.0, 0.0, 0.5, 0.0, 0.0],
+                     [10.0, -6.0, -1.5, -4.0, 0.5],
+                     [-15.0, 8.0, 1.5, 7.0, -1.0],
+                     [6.0, -3.0, -0.5, -3.0, 0.5]])
+_CUBIC = np.array([[0.0, 1.0, 0.0, 0.0, 0.0],
+                   [3.0, -2.0, 0.0, -1.0, 0.0],
+                   [-2.0, 1.0, 0.0, 1.0, 0.0],
+                   [0.0, 0.0, 0.0, 0.0, 0.0],
+                   [0.0, 0.0, 0.0, 0.0, 0.0]])
+_LINEAR = np.array([[1.0, 0.0, 0.0, 0.0, 0.0]] + [[0.0] * 5] * 4)
+
+LINEAR, CUBIC, QUINTIC = 1, 3, 5
+"""Interpolation degrees: positions only; with velocities; with velocities and accelerations."""
+
+_MATRICES = {LINEAR: _LINEAR, CUBIC: _CUBIC, QUINTIC: _QUINTIC}
+
+
+def interpolant(degree: int, delta: np.ndarray, v0: np.ndarray, a0: np.ndarray,
+                v1: np.ndarray, a1: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """
+    Return the controller's polynomial between two points: ascending coefficients (..., 6).
+
+    `degree` is LINEAR, CUBIC or QUINTIC; `delta` = p1 - p0; the polynomial is in u = t - t0
+    (s), relative to p0, over the width `h` > 0. Arguments broadcast together; the
+    accelerations are ignored by the cubic, velocities and accelerations by the line.
+    """
+    delta, v0, a0, v1, a1, h = np.broadcast_arrays(*(np.asarray(x, dtype=float)
+                                                     for x in (delta, v0, a0, v1, a1, h)))
+    data = np.stack([delta, v0 * h, a0 * h * h, v1 * h, a1 * h * h], axis=-1)
+    normalised = data @ _MATRICES[degree].T  # coefficients of s^1..s^5
+    powers = h[..., None] ** np.arange(1, 6)
+    return np.concatenate([np.zeros(delta.shape + (1,)), normalised / powers], axis=-1)
+
+
+def _peak_on_unit(polynomial: Polynomial) -> float:
+    """Return max |polynomial(s)| over s in [0, 1] (ends and real critical points)."""
+    candidates = [0.0, 1.0]
+    slope = polynomial.deriv()
+    if slope.coef.any():
+        candidates += [root.real for root in slope.roots()
+                       if abs(root.imag) < 1e-12 and 0.0 < root.real < 1.0]
+    return float(np.max(np.abs(polynomial(np.array(candidates)))))
+
+
+def _peano(degree: int) -> np.ndarray:
+    """Return max |d^k/ds^k s^m (s - 1)^m| / (2m)!, m = (degree + 1) / 2, for k = 0..3."""
+    m = (degree + 1) // 2
+    w = Polynomial([0.0, 1.0]) ** m * Polynomial([-1.0, 1.0]) ** m
+    return np.array([_peak_on_unit(w.deriv(k)) / math.factorial(2 * m) for k in range(4)])
+
+
+def _end_peaks(degree: int) -> np.ndarray:
+    """[m, k]: peak |k-th derivative| over [0, 1] of the basis of datum m at one end."""
+    matrix = _MATRICES[degree]
+    # the data p0 = 1 (so p1 - p0 = -1), v0 h = 1, a0 h^2 = 1, all others zero
+    bases = [Polynomial(np.concatenate([[1.0], -matrix[:, 0]])),
+             Polynomial(np.concatenate([[0.0], matrix[:, 1]])),
+             Polynomial(np.concatenate([[0.0], matrix[:, 2]]))]
+    return np.array([[_peak_on_unit(basis.deriv(k)) for k in range(4)] for basis in bases])
+
+
+PEANO = {degree: _peano(degree) for degree in (CUBIC, QUINTIC)}
+"""Error constants of the cubic and the quintic for position, velocity, acceleration, jerk."""
+
+END_PEAKS = {degree: _end_peaks(degree) for degree in (CUBIC, QUINTIC)}
+"""END_PEAKS[degree][m, k]: peak |k-th derivative| of the basis of datum m (p, v h, a h^2)."""
