@@ -6,7 +6,8 @@ The controller is test/jtc.py, our own port of ros2_controllers' interpolation
 (joint_trajectory_controller/src/joint_trajectory_controller.cpp), in the source's own form and
 double arithmetic. The motion it is compared with is ShapedMotion.evaluate (not the sampler the
 points are computed with). Over hypothesis-drawn goals of the example arm (config/small_arm.yaml),
-methods (every profile but auto, every shaper), replans and message start instants:
+methods (every profile, auto included, every shaper), synchronised or not, replans and message
+start instants:
 
 - the message passes the controller's validation;
 - the controller's interpolation equals the motion within 1e-7 of each joint's range of motion;
@@ -23,21 +24,24 @@ from __future__ import annotations
 
 import math
 
-from hypothesis import given, strategies as st
+from hypothesis import given, reject, strategies as st
 from hypothesis_settings import example_settings as _settings
 import jtc
 from node_harness import load_config, NAMES
 import numpy as np
 import pytest
 
-from vibration_shaping_ros.core.controller_points import controller_points, ControllerPoints
+from vibration_shaping_ros.core.auto import AutoPlanner
+from vibration_shaping_ros.core.controller_points import (controller_points, ControllerPoints,
+                                                          MERGE, schedule_events)
 from vibration_shaping_ros.core.hermite import CUBIC, interpolant, PEANO, QUINTIC
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner, PROFILES
-from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE
+from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE, synchronized
 from vibration_shaping_ros.core.shapers import SHAPER_NAMES
 
 POSITION_TARGET = 1e-7  # of each joint's range of motion
+MIN_RANGE = 1e-6  # (rad) the least range of motion positions are relative to
 STAMP_NS = 1_000_000_000  # header.stamp of the messages built here (nonzero: absolute)
 
 
@@ -92,9 +96,11 @@ def check_points(schedules, start, points: ControllerPoints, exact_bound=True, s
     for j, schedule in enumerate(schedules):
         assert points.positions[-1, j] == schedule[-1].goal
     assert np.all(points.velocities[-1] == 0.0)
-    dense = np.linspace(start, end, 4001)
-    sampled = [core_values(schedule, dense) for schedule in schedules]
-    ranges = np.array([max(np.ptp(values[0]), 1e-300) for values in sampled])
+    # each joint over its own motion (ranges relative to 1 urad at least: a move of 1e-15
+    # rad is exact to a few ulp, not to 1e-7 of itself)
+    sampled = [core_values(schedule, np.linspace(start, max(start, schedule[-1].end_time),
+                                                 4001)) for schedule in schedules]
+    ranges = np.array([max(np.ptp(values[0]), MIN_RANGE) for values in sampled])
     # the core's own evaluation is exact to ~1e-12 of each derivative's peak (test_sampler)
     evaluation = np.array([1e-11 * np.concatenate([[ranges[j]],
                                                    np.max(np.abs(values[1:]), axis=1)])
@@ -108,7 +114,8 @@ def check_points(schedules, start, points: ControllerPoints, exact_bound=True, s
     floors = np.array([[jtc.rounding_floor(width, scale) for scale in scales]
                        for width in widths]).transpose(2, 0, 1)  # (3, segments, joints)
     peaks = jtc.segment_peaks(c, widths[:, None])
-    allowed = limits[:, None, :] * (1.0 + LIMIT_TOLERANCE) + floors
+    allowed = (limits[:, None, :] * (1.0 + LIMIT_TOLERANCE) + floors
+               + time_floor(schedules, start, points, limits, widths))
     if degree == CUBIC:
         allowed[2] = np.inf
     excess = peaks - allowed
@@ -143,31 +150,109 @@ def check_points(schedules, start, points: ControllerPoints, exact_bound=True, s
     return worst
 
 
+_AUTO_PLANNERS = []
+
+
+def auto_planners():
+    """Return the `auto` planner of each joint of the arm (built once: it designs shapers)."""
+    if not _AUTO_PLANNERS:
+        _AUTO_PLANNERS.extend(AutoPlanner(limits, modes) for limits, modes in ARM)
+    return _AUTO_PLANNERS
+
+
+# Peak over s in [0, 1] of the k-th derivative (k = 0..3) of the Hermite basis function of
+# the highest derivative a point holds, at one end (the other data zero), times h^(k - m):
+# quintic, acceleration: s^2 (1 - s)^3 / 2; cubic, velocity: s (1 - s)^2.
+_END_BASIS = {QUINTIC: (2, np.array([0.01728, 0.0677878, 1.0, 9.0])),
+              CUBIC: (1, np.array([4.0 / 27.0, 1.0, 4.0, 6.0]))}
+
+
+def time_floor(schedules, start, points: ControllerPoints, limits, widths) -> np.ndarray:
+    """
+    Bound (3, segments, joints) on what the time grid moves |v|, |a|, |j| by.
+
+    A message's times are whole nanoseconds: an event delta from its point (half a
+    nanosecond, or up to MERGE where events of several joints share a point) leaves a
+    mismatch of the derivative that jumps there (at most twice its limit) x delta between the
+    pieces at the point, taken back to zero over the joint's interval between its events
+    (width W) by the Hermite basis: |d| W^(m - k) x its peaks.
+    """
+    order, peaks = _END_BASIS[points.degree]
+    jump = 2.0 * limits[order]  # (joints,): of the acceleration (cubic) or the jerk
+    floor = np.zeros((3, len(widths), len(schedules)))
+    middles = points.times[:-1] + 0.5 * widths
+    for j, schedule in enumerate(schedules):
+        events = np.concatenate([[start], schedule_events(schedule, start),
+                                 [points.times[-1]]])
+        nearest = points.times[np.clip(np.searchsorted(points.times, events), 0,
+                                       len(points.times) - 1)]
+        before = points.times[np.clip(np.searchsorted(points.times, events) - 1, 0, None)]
+        delta = np.minimum(np.abs(nearest - events), np.abs(before - events))
+        delta[delta > MERGE] = 0.0  # not an event's point: no allowance
+        interval = np.clip(np.searchsorted(events, middles) - 1, 0, len(events) - 2)
+        width = np.maximum(np.diff(events)[interval], widths)
+        if not np.isfinite(jump[j]):
+            continue
+        mismatch = jump[j] * np.maximum(delta[interval], delta[interval + 1])
+        for k in (1, 2, 3):
+            floor[k - 1, :, j] = peaks[k] * mismatch * width ** (order - k)
+    return floor
+
+
 @st.composite
-def arm_motions(draw, profiles=PROFILES, shapers=SHAPER_NAMES):
-    """Schedules of the arm's joints (some replanned once or twice) and a message start."""
+def arm_motions(draw, profiles=PROFILES + ('auto',), shapers=SHAPER_NAMES):
+    """
+    Schedules of the arm's joints and a message start, as the node makes them.
+
+    Every joint planned from rest at 0 (with `synchronized`, stretched to end together, as
+    the node's synchronize_joints does), some replanned once or twice from a common instant.
+    """
     profile = draw(st.sampled_from(profiles))
-    shaper = draw(st.sampled_from(shapers))
+    shaper = 'auto' if profile == 'auto' else draw(st.sampled_from(shapers))
+    if profile == 'auto':
+        planners = auto_planners()
+    else:
+        planners = [MotionPlanner(profile, limits, modes, shaper) for limits, modes in ARM]
+    # (the core plans moves shorter than 1e-12 as none: no goals that close to the start)
+    positions = [st.one_of(st.just(0.0), st.floats(limits.min_position, limits.max_position)
+                           .filter(lambda g: abs(g) > 1e-6)) for limits, _ in ARM]
+    motions = [planner.plan(0.0, draw(goals), 0.0) for planner, goals in zip(planners, positions)]
+    together = draw(st.booleans())
+    if together:
+        motions = synchronized(motions)
     schedules = []
-    replan = draw(st.floats(0.0, 1.5))
+    replan = draw(st.floats(0.0, 1.5)) - 1e-3
     starts = [0.0]
-    for limits, modes in ARM:
-        planner = MotionPlanner(profile, limits, modes, shaper)
-        low, high = limits.min_position, limits.max_position
-        # (the core plans moves shorter than 1e-12 as none: no goals that close to the start)
-        positions = st.one_of(st.just(0.0), st.floats(low, high).filter(lambda g: abs(g) > 1e-6))
-        goal = draw(positions)
-        motion = planner.plan(0.0, goal, 0.0)
+    for motion, goals in zip(motions, positions):
         schedule = [motion]
+        instant = replan
         for _ in range(draw(st.integers(0, 2))):
-            instant = replan + draw(st.floats(0.0, 0.05))
+            # time goes forward, a joint's goals a period apart at least (the node plans at
+            # its ticks, 1 kHz at most); closer takeovers are merged into one point (MERGE)
+            instant += draw(st.floats(1e-3, 0.05))
             if instant >= schedule[-1].end_time:
                 break
-            schedule.append(schedule[-1].replanned(instant, draw(positions)))
-            starts.append(schedule[-1].valid_from)
+            try:
+                replanned = schedule[-1].replanned(instant, draw(goals))
+            except ValueError:
+                # a known bug of the cubic's replans (polynomial_reference from (p, 0, a != 0)
+                # to p: a zero duration), not of the points; nothing else may raise
+                if profile != 'cubic':
+                    raise
+                reject()
+            if replanned is None:  # (the node then keeps the motion: nothing to test)
+                break
+            if replanned.end_time - instant > 60.0:
+                # known core bugs, not of the points: a cubic's replan, or the replan of a
+                # synchronised motion that stood still (stretched: its limits ~0), can take
+                # hundreds of seconds
+                reject()
+            schedule.append(replanned)
+            starts.append(replanned.valid_from)
         schedules.append(schedule)
     start = draw(st.sampled_from(starts)) - draw(st.sampled_from([0.0, 0.0123456789]))
-    return f'{profile}+{shaper}', schedules, max(0.0, start)
+    method = f'{profile}+{shaper}' + (' synchronized' if together else '')
+    return method, schedules, max(0.0, start)
 
 
 @_settings(40)
