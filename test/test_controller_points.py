@@ -33,7 +33,7 @@ import pytest
 
 from vibration_shaping_ros.core.auto import AutoPlanner
 from vibration_shaping_ros.core.controller_points import (controller_points, ControllerPoints,
-                                                          MERGE, schedule_events)
+                                                          MERGE, MIN_RANGE, schedule_events)
 from vibration_shaping_ros.core.hermite import CUBIC, interpolant, PEANO, QUINTIC
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner, PROFILES
@@ -41,7 +41,6 @@ from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE, synchroniz
 from vibration_shaping_ros.core.shapers import SHAPER_NAMES
 
 POSITION_TARGET = 1e-7  # of each joint's range of motion
-MIN_RANGE = 1e-6  # (rad) the least range of motion positions are relative to
 STAMP_NS = 1_000_000_000  # header.stamp of the messages built here (nonzero: absolute)
 
 
@@ -96,8 +95,8 @@ def check_points(schedules, start, points: ControllerPoints, exact_bound=True, s
     for j, schedule in enumerate(schedules):
         assert points.positions[-1, j] == schedule[-1].goal
     assert np.all(points.velocities[-1] == 0.0)
-    # each joint over its own motion (ranges relative to 1 urad at least: a move of 1e-15
-    # rad is exact to a few ulp, not to 1e-7 of itself)
+    # each joint over its own motion (ranges of MIN_RANGE at least: a move of 1e-15 rad is
+    # exact to a few ulp, not to 1e-7 of itself)
     sampled = [core_values(schedule, np.linspace(start, max(start, schedule[-1].end_time),
                                                  4001)) for schedule in schedules]
     ranges = np.array([max(np.ptp(values[0]), MIN_RANGE) for values in sampled])
@@ -105,7 +104,11 @@ def check_points(schedules, start, points: ControllerPoints, exact_bound=True, s
     evaluation = np.array([1e-11 * np.concatenate([[ranges[j]],
                                                    np.max(np.abs(values[1:]), axis=1)])
                            for j, values in enumerate(sampled)]).T  # (4, joints)
-    scales = np.max(np.abs(points.positions), axis=0)
+    # what rounding is relative to: the positions the joint's pieces reach, sent or not (a
+    # state is evaluated on its piece, from Taylor data in the piece's own magnitude)
+    scales = np.array([max([np.max(np.abs(points.positions[:, j]))]
+                           + [max(abs(m.start_position), abs(m.goal)) for m in schedule])
+                       for j, schedule in enumerate(schedules)])
     limits = np.array([[m.limits.max_velocity, m.limits.max_acceleration, m.limits.max_jerk]
                        for m in (schedule[-1] for schedule in schedules)]).T
     controller = jtc.Trajectory(STAMP_NS, received, STAMP_NS, received[0])
@@ -221,7 +224,7 @@ def arm_motions(draw, profiles=PROFILES + ('auto',), shapers=SHAPER_NAMES):
     if together:
         motions = synchronized(motions)
     schedules = []
-    replan = draw(st.floats(0.0, 1.5)) - 1e-3
+    replan = draw(st.floats(0.0, 1.5))
     starts = [0.0]
     for motion, goals in zip(motions, positions):
         schedule = [motion]

@@ -26,7 +26,8 @@ reproduces any polynomial of degree <= 5 exactly, a cubic any of degree <= 3. So
   d = (left - right) state at the point (d_a ~ the jerk's jump x the offset) and gets the
   polynomial correction that takes d back to zero over the joint's whole interval between its
   events (so the jerk it adds is ~9 d_a / that interval, not / one segment), on the side where
-  the limits have the more room for it.
+  the limits have the more room for it, shortened where it would move the position by more
+  than CORRECTION_ERROR of the range of motion.
 
 What the controller's interpolation of the points (in exact arithmetic) then differs from the
 motion by is bounded by `error_bound`: interpolation error plus corrections, per joint.
@@ -53,6 +54,14 @@ from .shaped_motion import ShapedMotion
 
 POSITION_ERROR = 1e-8
 """Interpolation error allowed in position, relative to each joint's range of motion."""
+
+CORRECTION_ERROR = 5e-8
+"""Position error allowed to each correction (below), relative to the joint's range of motion."""
+
+MIN_RANGE = 1e-3
+"""Least range of motion (joint unit) the position errors are relative to: a joint that barely
+moves (a goal replaced a moment after it was sent) is not held to 1e-8 of its micro-radians,
+which would squeeze the corrections of its events into microseconds and break its limits."""
 
 LIMIT_ERROR = 1e-7
 """Interpolation error allowed in velocity, acceleration and jerk, relative to each limit."""
@@ -163,7 +172,7 @@ class _Joint:
         self.right = schedule_derivatives(schedule, self.times, _ORDERS, anchors=last)
         self.widths = np.diff(self.times)
         span = np.concatenate([self.left[0], self.right[0]])
-        self.range = float(np.max(span) - np.min(span))
+        self.range = max(float(np.max(span) - np.min(span)), MIN_RANGE)
 
     def acceleration_jumps(self) -> bool:
         """Whether the acceleration jumps at an event (beyond what its jerk and rounding do)."""
@@ -184,8 +193,8 @@ class _Joint:
         if degree == CUBIC:
             mismatch[2] = 0.0  # the accelerations are not in the message
         # A correction spans its interval, or less where that would move the position by more
-        # than half the position error allowed: its end is then a point of its own.
-        self.budget = 0.5 * POSITION_ERROR * max(self.range, 1e-300)
+        # than CORRECTION_ERROR: its end is then a point of its own.
+        self.budget = CORRECTION_ERROR * self.range
         after = self._cost(mismatch, np.append(widths, np.inf), right[1:4])
         before = self._cost(-mismatch, np.insert(widths, 0, np.inf), left[1:4])
         use_left = after <= before
