@@ -144,3 +144,49 @@ def test_a_sampled_motion_is_freed_without_the_cyclic_collector():
     finally:
         if enabled:
             gc.enable()
+
+
+@pytest.mark.parametrize('method', ['damped_jerk+zvd', 'ruckig+ei', 'quintic'])
+def test_vectorised_derivatives_equal_the_single_instant_state(method):
+    """derivatives(times) = state(t) for each t: before, during and after the motion."""
+    motion = MotionPlanner.from_method(method, LIMITS, MODES).plan(0.2, 1.1, ROS_EPOCH)
+    times = np.concatenate([off_event_times(motion, 300), motion.event_times()])
+    values = motion.sampler.derivatives(times, 4)
+    single = sampled(motion, times)
+    scale = np.array([1.1, LIMITS.max_velocity, LIMITS.max_acceleration, LIMITS.max_jerk])
+    for order in range(4):
+        np.testing.assert_allclose(values[order], single[order], rtol=0,
+                                   atol=1e-11 * scale[order])
+    np.testing.assert_array_equal(motion.sampler.derivatives(times, 2), values[:2])
+    with pytest.raises(ValueError):
+        motion.sampler.derivatives(times, 8)
+
+
+def test_left_derivatives_are_the_limits_from_the_left_and_anchors_continue_a_piece():
+    motion = MotionPlanner.from_method('jerk_limited+zv', LIMITS, MODES).plan(0.0, 1.0, 0.0)
+    events = motion.event_times()
+    inner = events[1:-1]
+    left = motion.sampler.derivatives(inner, 4, left=True)
+    # ShapedMotion.evaluate just before each event, continued to it by its jerk
+    before = motion.evaluate(inner - 1e-7)
+    reach = before[:3] + 1e-7 * np.array([before[1], before[2], before[3]])
+    np.testing.assert_allclose(left[2], reach[2], rtol=0, atol=1e-6 * LIMITS.max_jerk * 1e-7
+                               + 1e-9)
+    np.testing.assert_allclose(left[3], before[3], rtol=0, atol=1e-5 * LIMITS.max_jerk)
+    right = motion.sampler.derivatives(inner, 4)
+    assert np.max(np.abs(right[3] - left[3])) > 1.0  # the jerk jumps: two different pieces
+    # a time evaluated on the piece of another anchor: that piece's analytic continuation,
+    # which a piece of degree <= 5 (no smoothing here) equals by its Taylor expansion
+    anchor = np.full(3, 0.5 * (inner[0] + inner[1]))  # inside the first inner interval
+    at = inner[0] + np.array([-1e-3, 0.0, 1e-3])
+    continued = motion.sampler.derivatives(at, 4, anchors=anchor)
+    middle = motion.evaluate(anchor[:1], 7)[:, 0]  # derivatives 0..6 at the anchor
+    tau = at - anchor[0]
+    taylor = sum(middle[n] * tau ** n / math.factorial(n) for n in range(7))
+    np.testing.assert_allclose(continued[0], taylor, rtol=0, atol=1e-12)
+    assert abs(continued[0][0] - motion.evaluate(at[:1])[0, 0]) > 1e-9  # not the other piece
+    # the end and the rest after it: from the left, the last piece; from the right, rest
+    end = np.array([motion.end_time])
+    assert motion.sampler.derivatives(end, 4)[:, 0].tolist() == [1.0, 0.0, 0.0, 0.0]
+    np.testing.assert_allclose(motion.sampler.derivatives(end, 3, left=True)[:, 0],
+                               [1.0, 0.0, 0.0], rtol=0, atol=1e-9)
