@@ -28,6 +28,7 @@ import weakref
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .reference import DEGREE, derivatives_at
 from .smoothing import MAX_ORDERS, SmoothingFilter
 
 PHI_TERMS = 16
@@ -190,6 +191,51 @@ class MotionSampler(SampleTable):
         """Compute and keep the Taylor data of interval `index`."""
         self._taylor([index])
         return self._rows[index]
+
+    def derivatives(self, times: ArrayLike, orders: int = 4, left: bool = False,
+                    anchors: Optional[ArrayLike] = None) -> np.ndarray:
+        """
+        Return derivatives 0..orders-1 (orders <= MAX_ORDERS) at `times`: (orders, n).
+
+        Vectorised and exact like `state`. Each time is evaluated on the analytic piece of
+        the interval that holds its anchor (by default the time itself): the interval from
+        the anchor on (right-continuous, as `state`), or with `left` the one up to it, which
+        gives the limit from the left at an event; a piece evaluated a little outside its
+        interval is its analytic continuation. Anchors before the first interval or from
+        `end_time` on (after it, with `left`) give the rest there.
+        """
+        if not 1 <= orders <= MAX_ORDERS:
+            raise ValueError(f'orders must be 1..{MAX_ORDERS}, got {orders}')
+        times = np.asarray(times, dtype=float)
+        anchors = times if anchors is None else np.asarray(anchors, dtype=float)
+        index = np.searchsorted(self._starts, anchors, side='left' if left else 'right') - 1
+        after = anchors > self.end_time if left else anchors >= self.end_time
+        inside = (index >= 0) & ~after
+        values = np.zeros((orders, len(times)))
+        values[0] = np.where(after, self.end_sample[0], self.start_sample[0])
+        if not inside.any():
+            return values
+        used = index[inside]
+        missing = sorted({i for i in used.tolist() if self._rows[i] is None})
+        if missing:
+            self._taylor(missing)
+        rows = np.array([self._rows[i] for i in used.tolist()])  # a_0..a_5, then b
+        tau = times[inside] - np.asarray(self._centers)[used]
+        # the polynomial part (its 6th derivative is 0), then b tau^6 phi_6(-s tau) and the
+        # derivatives of the latter, tau^(6-k) phi_(6-k)(-s tau)
+        polynomial = derivatives_at(rows[:, :DEGREE + 1], tau, min(orders, DEGREE + 1))
+        values[:min(orders, DEGREE + 1), inside] = polynomial
+        if self.decay:
+            x = -self.decay * tau
+            phis = [None] * 7  # phi_k(x) = 1 / k! + x phi_(k+1)(x); phi_0 = e^x
+            phis[3:] = phi_3_to_6(x)
+            for k in (2, 1, 0):
+                phis[k] = 1.0 / math.factorial(k) + x * phis[k + 1]
+        else:
+            phis = [1.0 / math.factorial(k) for k in range(7)]
+        for order in range(orders):
+            values[order, inside] += rows[:, 6] * tau ** (6 - order) * phis[6 - order]
+        return values
 
     def table(self) -> SampleTable:
         """Return a SampleTable with the Taylor data of every interval (computed at once)."""
