@@ -524,6 +524,18 @@ def one_point(setpoint, names=NAMES):
     return message
 
 
+def whole_message(points, times, origin):
+    """One message stamped `origin` (ns) holding `points` at `times` (ns after it)."""
+    message = JointTrajectory(joint_names=NAMES)
+    message.header.stamp = Time(sec=origin // NS, nanosec=origin % NS)
+    message.points = [JointTrajectoryPoint(
+        positions=p.positions.tolist(), velocities=p.velocities.tolist(),
+        accelerations=p.accelerations.tolist(),
+        time_from_start=Duration(sec=int(t // NS), nanosec=int(t % NS)))
+        for p, t in zip(points, times)]
+    return message
+
+
 def test_node_deflection_matches_the_offline_prediction(rclpy_context):
     """
     Feed a synthetic stream and compare the published deflection with the core's prediction.
@@ -539,14 +551,7 @@ def test_node_deflection_matches_the_offline_prediction(rclpy_context):
         times = knot_times_ns(750)  # 1.5 s: the move and its free vibration
         origin = harness.now_ns() - 300 * MS
         points = setpoints_of(moves, times, origin)
-        head = JointTrajectory(joint_names=NAMES)
-        head.header.stamp = Time(sec=origin // NS, nanosec=origin % NS)
-        head.points = [JointTrajectoryPoint(
-            positions=p.positions.tolist(), velocities=p.velocities.tolist(),
-            accelerations=p.accelerations.tolist(),
-            time_from_start=Duration(sec=int(t // NS), nanosec=int(t % NS)))
-            for p, t in zip(points[:150], times[:150])]
-        harness.setpoint_pub.publish(head)
+        harness.setpoint_pub.publish(whole_message(points[:150], times[:150], origin))
         bad = [trajectory(NAMES + ['gripper']), trajectory(points=[point((0.1, math.nan,
                                                                           0.3, 0.4))]),
                trajectory(points=[point((0.1, 0.2))]), one_point(points[10])]
@@ -609,14 +614,7 @@ def test_node_measurement_noise_and_load_acceleration(rclpy_context):
         times = knot_times_ns(600)
         origin = harness.now_ns() - 1300 * MS  # the whole move at once, in the past
         points = setpoints_of(moves, times, origin)
-        message = JointTrajectory(joint_names=NAMES)
-        message.header.stamp = Time(sec=origin // NS, nanosec=origin % NS)
-        message.points = [JointTrajectoryPoint(
-            positions=p.positions.tolist(), velocities=p.velocities.tolist(),
-            accelerations=p.accelerations.tolist(),
-            time_from_start=Duration(sec=int(t // NS), nanosec=int(t % NS)))
-            for p, t in zip(points, times)]
-        harness.setpoint_pub.publish(message)
+        harness.setpoint_pub.publish(whole_message(points, times, origin))
         last_instant = points[-1].time_ns // MS * MS
         assert harness.wait_for(lambda: len(harness.acceleration) > 0 and stamps_ns(
             harness.acceleration[-1:])[0] >= last_instant, 20.0)
@@ -720,21 +718,20 @@ def test_node_gap_restart_and_no_blow_up(rclpy_context, tmp_path):
     try:
         assert harness.wait_for(lambda: harness.setpoint_pub.get_subscription_count() > 1)
 
-        def stream(points):
-            for p in points:
-                while p.time_ns > harness.now_ns() + 20 * MS:
-                    time.sleep(0.001)
-                harness.setpoint_pub.publish(one_point(p))
+        def send(moves, count):
+            """Send the setpoints of `count` knots from 20 ms on in one message; return them."""
+            times, origin = knot_times_ns(count), harness.now_ns() + 20 * MS
+            points = setpoints_of(moves, times, origin)
+            harness.setpoint_pub.publish(whole_message(points, times, origin))
+            return points
 
-        moves = motions([0.0] * 4, [0.8] * 4, 0.05)
-        first = setpoints_of(moves, knot_times_ns(200), harness.now_ns() + 20 * MS)
-        stream(first)  # the publisher dies mid-motion (0.4 s into a ~1 s move)
+        # the publisher dies mid-motion (0.4 s into a ~1 s move)
+        first = send(motions([0.0] * 4, [0.8] * 4, 0.05), 200)
         assert harness.wait_for(lambda: sim.stream.resting, 20.0)
         time.sleep(0.2)
         last = first[-1]
-        back = setpoints_of(motions(last.positions, [0.0] * 4, 0.0), knot_times_ns(800),
-                            harness.now_ns() + 20 * MS)
-        stream(back)  # restarted: it starts where the actuator rests
+        # restarted: it starts where the actuator rests
+        back = send(motions(last.positions, [0.0] * 4, 0.0), 800)
         assert harness.wait_for(lambda: stamps_ns(harness.deflection[-1:])[0]
                                 >= back[-1].time_ns - MS, 20.0)
         assert sim.stream.rests >= 1  # (it rests again once the second stream ends)

@@ -52,7 +52,8 @@ _LINEAR = np.array([[1.0, 0.0, 0.0, 0.0, 0.0]] + [[0.0] * 5] * 4)
 LINEAR, CUBIC, QUINTIC = 1, 3, 5
 """Interpolation degrees: positions only; with velocities; with velocities and accelerations."""
 
-_MATRICES = {LINEAR: _LINEAR, CUBIC: _CUBIC, QUINTIC: _QUINTIC}
+COEFFICIENTS = {LINEAR: _LINEAR, CUBIC: _CUBIC, QUINTIC: _QUINTIC}
+"""Degree -> matrix whose rows give c_1..c_5 of p0 + c1 s + ... + c5 s^5 from the end data."""
 
 
 def interpolant(degree: int, delta: np.ndarray, v0: np.ndarray, a0: np.ndarray,
@@ -67,7 +68,7 @@ def interpolant(degree: int, delta: np.ndarray, v0: np.ndarray, a0: np.ndarray,
     delta, v0, a0, v1, a1, h = np.broadcast_arrays(*(np.asarray(x, dtype=float)
                                                      for x in (delta, v0, a0, v1, a1, h)))
     data = np.stack([delta, v0 * h, a0 * h * h, v1 * h, a1 * h * h], axis=-1)
-    normalised = data @ _MATRICES[degree].T  # coefficients of s^1..s^5
+    normalised = data @ COEFFICIENTS[degree].T  # coefficients of s^1..s^5
     powers = h[..., None] ** np.arange(1, 6)
     return np.concatenate([np.zeros(delta.shape + (1,)), normalised / powers], axis=-1)
 
@@ -91,7 +92,7 @@ def _peano(degree: int) -> np.ndarray:
 
 def _end_peaks(degree: int) -> np.ndarray:
     """[m, k]: peak |k-th derivative| over [0, 1] of the basis of datum m at one end."""
-    matrix = _MATRICES[degree]
+    matrix = COEFFICIENTS[degree]
     # the data p0 = 1 (so p1 - p0 = -1), v0 h = 1, a0 h^2 = 1, all others zero
     bases = [Polynomial(np.concatenate([[1.0], -matrix[:, 0]])),
              Polynomial(np.concatenate([[0.0], matrix[:, 1]])),

@@ -98,6 +98,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from vibration_shaping_ros.core.flexible_axis import FlexibleAxis
+from vibration_shaping_ros.core.hermite import COEFFICIENTS, CUBIC, LINEAR, QUINTIC
 from vibration_shaping_ros.nodes.parameters import (
     declare_sim_parameters,
     ParameterError,
@@ -119,9 +120,6 @@ QUEUE_DEPTH = 100  # published states: a catch-up burst is at most MAX_BURST
 SETPOINT_QUEUE_DEPTH = 1000  # received setpoints: 2 s of a 500 Hz stream, should we lag
 MAX_ABS_VALUE = 1e9
 """Largest |position|, |velocity|, |acceleration| accepted in a setpoint (joint units)."""
-
-LINEAR, CUBIC, QUINTIC = 0, 1, 2
-"""Interpolation orders: positions only; with velocities; with velocities and accelerations."""
 
 _NS = 1_000_000_000
 _FUSED_CACHE = 16  # step lengths whose fused step matrix is kept
@@ -156,20 +154,6 @@ class Sample(NamedTuple):
     a: np.ndarray
 
 
-# Coefficients c1..c5 of the normalised polynomial p(s) = p0 + c1 s + ... + c5 s^5 from
-# (p1 - p0, v0 h, a0 h^2, v1 h, a1 h^2): the quintic and cubic Hermite interpolants.
-_QUINTIC = np.array([[0.0, 1.0, 0.0, 0.0, 0.0],
-                     [0.0, 0.0, 0.5, 0.0, 0.0],
-                     [10.0, -6.0, -1.5, -4.0, 0.5],
-                     [-15.0, 8.0, 1.5, 7.0, -1.0],
-                     [6.0, -3.0, -0.5, -3.0, 0.5]])
-_CUBIC = np.array([[0.0, 1.0, 0.0, 0.0, 0.0],
-                   [3.0, -2.0, 0.0, -1.0, 0.0],
-                   [-2.0, 1.0, 0.0, 1.0, 0.0],
-                   [0.0, 0.0, 0.0, 0.0, 0.0],
-                   [0.0, 0.0, 0.0, 0.0, 0.0]])
-
-
 class Segment:
     """
     Actuator motion of every joint between two setpoints (joint_trajectory_controller style).
@@ -193,11 +177,11 @@ class Segment:
             v0, v1 = start.velocities, end.velocities
             a0, a1 = start.accelerations, end.accelerations
             data = np.array([delta, v0 * h, a0 * (h * h), v1 * h, a1 * (h * h)])
-            coefficients[1:] = _QUINTIC @ data
+            coefficients[1:] = COEFFICIENTS[QUINTIC] @ data
         elif self.order == CUBIC:
             v0, v1 = start.velocities, end.velocities
             data = np.array([delta, v0 * h, zero, v1 * h, zero])
-            coefficients[1:] = _CUBIC @ data
+            coefficients[1:] = COEFFICIENTS[CUBIC] @ data
             a0 = 2.0 * coefficients[2] / (h * h)
             a1 = (2.0 * coefficients[2] + 6.0 * coefficients[3]) / (h * h)
         else:
