@@ -235,14 +235,7 @@ def arm_motions(draw, profiles=PROFILES + ('auto',), shapers=SHAPER_NAMES):
             instant += draw(st.floats(1e-3, 0.05))
             if instant >= schedule[-1].end_time:
                 break
-            try:
-                replanned = schedule[-1].replanned(instant, draw(goals))
-            except ValueError:
-                # a known bug of the cubic's replans (polynomial_reference from (p, 0, a != 0)
-                # to p: a zero duration), not of the points; nothing else may raise
-                if profile != 'cubic':
-                    raise
-                reject()
+            replanned = schedule[-1].replanned(instant, draw(goals))
             if replanned is None:  # (the node then keeps the motion: nothing to test)
                 break
             if replanned.end_time - instant > 60.0:

@@ -212,6 +212,23 @@ def test_replanning_other_methods(method, scenario):
         assert methods.parse_method(method)[0] in ('cubic', 'quintic'), error
 
 
+@pytest.mark.parametrize('profile', ['cubic', 'quintic', 'trapezoid', 'ruckig', 'jerk_limited',
+                                     'damped_jerk'])
+def test_a_goal_at_the_start_position_when_the_motion_starts(profile):
+    """
+    Replanned at its first instant back to where it starts: it rests there.
+
+    The cubic too, whose acceleration has already jumped there: its replan used to shrink to a
+    zero duration (ValueError: reference breaks must increase strictly).
+    """
+    motion = methods.MotionPlanner(profile, LIMITS, (MODE,)).plan(0.0, 0.5, 1.0)
+    again = motion.replanned(1.0, 0.0)
+    times = np.linspace(0.0, again.end_time + 1.0, 2001)
+    values = again.evaluate(times)
+    assert again.goal == 0.0 and np.all(np.abs(values[0]) <= 1e-12), profile
+    assert again.end_time < 1.5  # no long detour
+
+
 def test_reversal_at_full_speed_really_reverses():
     """The scenario does what it says: full speed when the reversing goal arrives."""
     history = run_sequence('damped_jerk', MODE, 0.0, SCENARIOS['reversal at full speed'])

@@ -350,7 +350,10 @@ def polynomial_reference(state: State, goal: float, limits: JointLimits, degree:
         raise ValueError(f'polynomial degree must be 3 or 5, got {degree}')
     position, velocity, acceleration = (float(x) for x in state)
     distance = abs(goal - position)
-    if distance < 1e-12 and abs(velocity) < 1e-12 and abs(acceleration) < 1e-12:
+    # (the cubic does not match the acceleration: at the goal with no velocity it has nothing
+    # to move, and its bisection below would shrink to a zero duration)
+    resting = abs(velocity) < 1e-12 and (degree == 3 or abs(acceleration) < 1e-12)
+    if distance < 1e-12 and resting:
         return PiecewiseReference.at_rest(goal, start_time)
     vmax, amax, jmax = limits.as_tuple()
 
