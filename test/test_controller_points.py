@@ -37,7 +37,8 @@ from vibration_shaping_ros.core.controller_points import (controller_points, Con
 from vibration_shaping_ros.core.hermite import CUBIC, interpolant, PEANO, QUINTIC
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner, PROFILES
-from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE, synchronized
+from vibration_shaping_ros.core.shaped_motion import (evaluate_schedule, LIMIT_TOLERANCE,
+                                                      synchronized)
 from vibration_shaping_ros.core.shapers import SHAPER_NAMES
 
 POSITION_TARGET = 1e-7  # of each joint's range of motion
@@ -59,16 +60,6 @@ def arm():
 
 
 ARM = arm()
-
-
-def core_values(schedule, times, orders=4):
-    """Evaluate a schedule with ShapedMotion.evaluate, each motion from its valid_from on."""
-    times = np.asarray(times, dtype=float)
-    which = np.searchsorted([motion.valid_from for motion in schedule[1:]], times, side='right')
-    values = np.empty((orders, len(times)))
-    for index in np.unique(which):
-        values[:, which == index] = schedule[index].evaluate(times[which == index], orders)
-    return values
 
 
 def message_points(points: ControllerPoints):
@@ -97,8 +88,9 @@ def check_points(schedules, start, points: ControllerPoints, exact_bound=True, s
     assert np.all(points.velocities[-1] == 0.0)
     # each joint over its own motion (ranges of MIN_RANGE at least: a move of 1e-15 rad is
     # exact to a few ulp, not to 1e-7 of itself)
-    sampled = [core_values(schedule, np.linspace(start, max(start, schedule[-1].end_time),
-                                                 4001)) for schedule in schedules]
+    sampled = [evaluate_schedule(schedule,
+                                 np.linspace(start, max(start, schedule[-1].end_time), 4001))
+               for schedule in schedules]
     ranges = np.array([max(np.ptp(values[0]), MIN_RANGE) for values in sampled])
     # the core's own evaluation is exact to ~1e-12 of each derivative's peak (test_sampler)
     evaluation = np.array([1e-11 * np.concatenate([[ranges[j]],
@@ -138,7 +130,7 @@ def check_points(schedules, start, points: ControllerPoints, exact_bound=True, s
         exact = jtc.derivatives(c_exact[:, :, :, None],
                                 local[:, None, 1:-1].astype(np.longdouble)).astype(float)
     for j, schedule in enumerate(schedules):
-        motion = core_values(schedule, times.ravel()).reshape((4,) + times.shape)
+        motion = evaluate_schedule(schedule, times.ravel()).reshape((4,) + times.shape)
         error = np.abs(ours[:, j] - motion[0]) / ranges[j]
         assert np.all(error <= POSITION_TARGET) or not strict, (NAMES[j], np.max(error))
         worst[0, j] = float(np.max(error))
@@ -267,7 +259,7 @@ def uniform_points(schedules, start, rate_hz=500.0) -> ControllerPoints:
     count = max(1, math.ceil((end - start) * rate_hz - 1e-9))
     offsets = np.rint(np.arange(count + 1) / rate_hz * 1e9).astype(np.int64)
     times = start + offsets * 1e-9
-    states = np.array([core_values(schedule, times, 3) for schedule in schedules])
+    states = np.array([evaluate_schedule(schedule, times, 3) for schedule in schedules])
     return ControllerPoints(offsets, times, states[:, 0].T, states[:, 1].T, states[:, 2].T,
                             QUINTIC, np.zeros((4, len(schedules))))
 

@@ -296,6 +296,26 @@ class ShapedMotion:
         return None
 
 
+def evaluate_schedule(schedule: Sequence[ShapedMotion], times: ArrayLike,
+                      orders: int = 4) -> np.ndarray:
+    """
+    Evaluate a joint's schedule exactly (ShapedMotion.evaluate): (orders, n).
+
+    A schedule lists a joint's motions, each in effect from its valid_from on (the first one
+    before that of the second).
+    """
+    times = np.asarray(times, dtype=float)
+    if len(schedule) == 1:
+        return schedule[0].evaluate(times, orders)
+    which = np.searchsorted([motion.valid_from for motion in schedule[1:]], times,
+                            side='right')
+    values = np.empty((orders, len(times)))
+    for index in np.unique(which):
+        chosen = which == index
+        values[:, chosen] = schedule[index].evaluate(times[chosen], orders)
+    return values
+
+
 def synchronized(motions: Sequence[ShapedMotion]) -> List[ShapedMotion]:
     """Stretch motions planned from rest to end together, with the slowest (see stretched)."""
     end = max(motion.end_time for motion in motions)

@@ -51,7 +51,8 @@ import numpy as np
 
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.sampler import SampleTable
-from vibration_shaping_ros.core.shaped_motion import ShapedMotion, synchronized
+from vibration_shaping_ros.core.shaped_motion import (evaluate_schedule, ShapedMotion,
+                                                      synchronized)
 from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory
 
 PARENT_CHECK_S = 0.5
@@ -215,20 +216,6 @@ def decode(ref: MotionRef) -> ShapedMotion:
     """Return the core motion of `ref`."""
     motion = pickle.loads(ref.payload)
     return motion.delayed(ref.delay) if ref.delay else motion
-
-
-def evaluate_schedule(schedule: Sequence[ShapedMotion], times: np.ndarray) -> np.ndarray:
-    """Evaluate a joint's schedule at `times`, each motion from its valid_from on: (4, n)."""
-    times = np.asarray(times, dtype=float)
-    if len(schedule) == 1:
-        return schedule[0].evaluate(times)
-    which = np.searchsorted([motion.valid_from for motion in schedule[1:]], times,
-                            side='right')
-    values = np.empty((4, len(times)))
-    for index in np.unique(which):
-        chosen = which == index
-        values[:, chosen] = schedule[index].evaluate(times[chosen])
-    return values
 
 
 def planned_samples(schedules: Mapping[str, Sequence[ShapedMotion]],

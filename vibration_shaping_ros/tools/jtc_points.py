@@ -38,7 +38,7 @@ from ..core.hermite import interpolant
 from ..core.limits import JointLimits, Mode
 from ..core.methods import MotionPlanner
 from ..core.reference import derivatives_at
-from ..core.shaped_motion import ShapedMotion, synchronized
+from ..core.shaped_motion import evaluate_schedule, ShapedMotion, synchronized
 
 RATE_HZ = 500.0
 """Rate of the uniform points (the example arm's rate_hz)."""
@@ -98,15 +98,6 @@ def schedules_of(arm: Arm, method: str, together: bool, replan: bool
     return schedules
 
 
-def evaluate(schedule: Sequence[ShapedMotion], times: np.ndarray) -> np.ndarray:
-    """Position, velocity, acceleration, jerk of a schedule at `times`, exact: (4, n)."""
-    which = np.searchsorted([motion.valid_from for motion in schedule[1:]], times, side='right')
-    values = np.empty((4, len(times)))
-    for index in np.unique(which):
-        values[:, which == index] = schedule[index].evaluate(times[which == index], 4)
-    return values
-
-
 def uniform_points(schedules: Sequence[Sequence[ShapedMotion]], start: float
                    ) -> Tuple[np.ndarray, np.ndarray]:
     """Sample the motion every 1 / RATE_HZ from `start` to rest: times (n,), (3, n, joints)."""
@@ -142,8 +133,8 @@ def executed(times: np.ndarray, states: np.ndarray, schedules, limits: np.ndarra
     instants = (times[:-1, None] + local[:, 0]).ravel()
     error, ranges = 0.0, []
     for j, schedule in enumerate(schedules):
-        motion = evaluate(schedule, instants)[0]
-        span = np.ptp(evaluate(schedule, np.linspace(times[0], times[-1], 4001))[0])
+        motion = evaluate_schedule(schedule, instants)[0]
+        span = np.ptp(evaluate_schedule(schedule, np.linspace(times[0], times[-1], 4001))[0])
         ranges.append(span)
         error = max(error, float(np.max(np.abs(values[0][..., j].ravel() - motion))
                                  / max(span, 1e-12)))
