@@ -12,6 +12,7 @@ from typing import Dict, List, Sequence, TextIO
 from .arguments import mode, names, UsageError
 from .plan import add_auto_arguments, add_move_arguments, check_auto_arguments, limits_of, \
     make_planner
+from .tables import text_table
 from ..core.flexible_axis import FlexibleAxis
 from ..core.limits import JointLimits, Mode
 from ..core.methods import MotionPlanner, PROFILES
@@ -56,13 +57,9 @@ def format_table(rows: Sequence[Dict[str, object]]) -> str:
                ('residual_pct_S', 'resid S %', '{:.3f}'),
                ('peak_velocity', 'peak v', '{:.4g}'), ('peak_acceleration', 'peak a', '{:.4g}'),
                ('peak_jerk', 'peak j', '{:.4g}'), ('limits_ok', 'limits', '{}')]
-    cells = [[title for _, title, _ in columns]]
-    for row in rows:
-        cells.append([template.format(row[key]) for key, _, template in columns])
-    widths = [max(len(line[i]) for line in cells) for i in range(len(columns))]
-    return '\n'.join('  '.join(cell.rjust(width) if i else cell.ljust(width)
-                               for i, (cell, width) in enumerate(zip(line, widths)))
-                     for line in cells) + '\n'
+    return '\n'.join(text_table([title for _, title, _ in columns],
+                                [[template.format(row[key]) for key, _, template in columns]
+                                 for row in rows])) + '\n'
 
 
 def run_command(args: argparse.Namespace, out: TextIO) -> None:
