@@ -36,7 +36,7 @@ import argparse
 import json
 import math
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence, TextIO, Tuple
+from typing import Dict, List, Optional, Sequence, TextIO, Tuple, Union
 
 import numpy as np
 
@@ -192,6 +192,15 @@ def parameter_yaml(results: Dict[str, Tuple[Identification, List[Window]]],
             '--params-file this.yaml\n' + text)
 
 
+def write_parameter_yaml(path: Union[str, Path],
+                         results: Dict[str, Tuple[Identification, List[Window]]],
+                         source: str) -> None:
+    """Write parameter_yaml(results, source) to `path`, creating its folder."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(parameter_yaml(results, source))
+
+
 def _spectrum(window: Window, offset: float) -> Tuple[np.ndarray, np.ndarray]:
     """
     FFT magnitude (dB, 0 at its peak) of a window resampled uniformly, less `offset`.
@@ -278,9 +287,8 @@ def run_command(args: argparse.Namespace, out: TextIO) -> None:
     else:
         out.write(format_table(results) + '\n')
     if args.write_yaml:
-        path = Path(args.write_yaml)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(parameter_yaml(results, f'`vibration-shaping identify` from '
-                                                f'{args.input} ({args.topic}, {args.signal})'))
+        write_parameter_yaml(args.write_yaml, results,
+                             f'`vibration-shaping identify` from {args.input} ({args.topic}, '
+                             f'{args.signal})')
     if args.plot:
         plot(results, args.band, args.signal, Path(args.plot))

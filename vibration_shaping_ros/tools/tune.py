@@ -44,7 +44,7 @@ import threading
 from typing import Any, Dict, List, Mapping, Optional, Sequence, TextIO, Tuple
 
 from .arguments import check_positive, names, UsageError
-from .identify import band, parameter_yaml
+from .identify import band, write_parameter_yaml
 from .live import (
     columns_of,
     Interrupted,
@@ -368,12 +368,10 @@ class _Cycle:
                             'parameters are back')
         self.say('verified: the new parameters stay')
         if options.write_yaml is not None:
-            path = Path(options.write_yaml)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(parameter_yaml(
-                {joint: (identified[joint], []) for joint in options.joints},
+            write_parameter_yaml(
+                options.write_yaml, {joint: (identified[joint], []) for joint in options.joints},
                 f'`vibration-shaping tune` of {options.generator} ({options.response}, '
-                f'{options.signal}), verified'))
+                f'{options.signal}), verified')
             self.say(f'wrote {options.write_yaml}')
         self._go_home()
 
