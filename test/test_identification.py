@@ -231,7 +231,7 @@ def test_a_weak_window_is_left_out_with_its_reason():
     tau, values = noisy((mode,), (0.02,), rng, noise=0.5)  # the same noise, 2 % of the decay
     alone = identify(strong)
     result = identify([strong[0], (tau + 10.0, values), strong[1]])
-    assert result.windows == 2 and len(result.skipped) == 1
+    assert result.windows == 2 and result.used == (0, 2) and len(result.skipped) == 1
     assert result.skipped[0].startswith('window 1: peak SNR') and 'below min_snr_db' in (
         result.skipped[0])
     assert [(fit.start, fit.end) for fit in result.fits] == [

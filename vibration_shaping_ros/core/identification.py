@@ -221,14 +221,20 @@ class Identification:
     """
     Modes sorted by frequency, windows used, their median peak SNR (dB), one fit per window used.
 
-    `skipped`: one reason per window left out for its SNR (indices into the windows given).
+    `used`: the indices (into the windows given) of the windows used, in order, one per fit;
+    `skipped`: one reason per window left out for its SNR.
     """
 
     modes: Tuple[IdentifiedMode, ...]
-    windows: int
+    used: Tuple[int, ...]
     snr_db: float
     fits: Tuple[WindowFit, ...]
     skipped: Tuple[str, ...] = ()
+
+    @property
+    def windows(self) -> int:
+        """Return the number of windows used."""
+        return len(self.used)
 
 
 # --------------------------------------------------------------------------- the model
@@ -749,7 +755,8 @@ def identify(windows: Sequence[Tuple[ArrayLike, ArrayLike]], *, signal: str = 'p
         kept = [w for i, w in enumerate(kept) if i not in weak_set]
     freq_std, damping_std = _spread(used, fit, int(bootstrap), min_share,
                                     np.random.default_rng(seed))
-    return _result(used, fit, signal, snrs, noises, freq_std, damping_std, tuple(skipped))
+    return _result(used, fit, signal, snrs, noises, freq_std, damping_std, tuple(kept),
+                   tuple(skipped))
 
 
 def _combined_fit(data: _Data, band: Tuple[float, float], max_modes: int,
@@ -788,7 +795,7 @@ def _peak_snr(data: _Data, fit: _Fit) -> Tuple[np.ndarray, np.ndarray]:
 
 
 def _result(data: _Data, fit: _Fit, signal: str, snrs: np.ndarray, noises: np.ndarray,
-            freq_std: np.ndarray, damping_std: np.ndarray,
+            freq_std: np.ndarray, damping_std: np.ndarray, kept: Tuple[int, ...],
             skipped: Tuple[str, ...]) -> Identification:
     k = fit.count
     freq, damping = _frequency(fit.decay, fit.damped)
@@ -810,4 +817,4 @@ def _result(data: _Data, fit: _Fit, signal: str, snrs: np.ndarray, noises: np.nd
                            tuple(map(float, fit.decay)), tuple(map(float, fit.damped)),
                            float(noises[w]), float(snrs[w]))
                  for w in range(len(data.taus)))
-    return Identification(modes, len(data.taus), float(np.median(snrs)), fits, skipped)
+    return Identification(modes, kept, float(np.median(snrs)), fits, skipped)

@@ -130,8 +130,7 @@ def identify_joints(recording: Recording, joints: Sequence[str], signal: str,
             raise RuntimeError(f'joint {joint}: {error}') from None
         for reason in found.skipped:
             notes.write(f'vibration-shaping identify: joint {joint}: left out {reason}\n')
-        used = {(fit.start, fit.end) for fit in found.fits}
-        results[joint] = (found, [w for w in windows if (w[0][0], w[0][-1]) in used])
+        results[joint] = (found, [windows[i] for i in found.used])
     return results
 
 
