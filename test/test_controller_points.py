@@ -34,7 +34,7 @@ import pytest
 from vibration_shaping_ros.core.auto import AutoPlanner
 from vibration_shaping_ros.core.controller_points import (controller_points, ControllerPoints,
                                                           MERGE, MIN_RANGE, schedule_events)
-from vibration_shaping_ros.core.hermite import CUBIC, interpolant, PEANO, QUINTIC
+from vibration_shaping_ros.core.hermite import CUBIC, interpolant, interpolate, PEANO, QUINTIC
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner, PROFILES
 from vibration_shaping_ros.core.shaped_motion import (evaluate_schedule, LIMIT_TOLERANCE,
@@ -103,6 +103,13 @@ def check_points(schedules, start, points: ControllerPoints, exact_bound=True, s
                        for j, schedule in enumerate(schedules)])
     limits = np.array([[m.limits.max_velocity, m.limits.max_acceleration, m.limits.max_jerk]
                        for m in (schedule[-1] for schedule in schedules)]).T
+    # what the stated bound is relative to: the joints' limits and (at least) MIN_RANGE
+    np.testing.assert_array_equal(points.scale[1:], limits)
+    assert np.all(points.scale[0] >= MIN_RANGE)
+    relative = points.relative_error_bound()
+    assert relative[0] <= 1e-7 or not strict, relative
+    np.testing.assert_array_equal(relative[1:3], np.max(points.error_bound[1:3] / limits[:2],
+                                                        axis=1))
     controller = jtc.Trajectory(STAMP_NS, received, STAMP_NS, received[0])
     starts, widths, degree, c = controller.polynomials()  # c (6, segments, joints)
     assert degree == points.degree
@@ -261,7 +268,12 @@ def uniform_points(schedules, start, rate_hz=500.0) -> ControllerPoints:
     times = start + offsets * 1e-9
     states = np.array([evaluate_schedule(schedule, times, 3) for schedule in schedules])
     return ControllerPoints(offsets, times, states[:, 0].T, states[:, 1].T, states[:, 2].T,
-                            QUINTIC, np.zeros((4, len(schedules))))
+                            QUINTIC, np.zeros((4, len(schedules))),
+                            np.array([[max(np.ptp(states[j, 0]), MIN_RANGE),
+                                       schedule[-1].limits.max_velocity,
+                                       schedule[-1].limits.max_acceleration,
+                                       schedule[-1].limits.max_jerk]
+                                      for j, schedule in enumerate(schedules)]).T)
 
 
 @pytest.mark.parametrize('method', ['damped_jerk+zv', 'ruckig+zvd', 'jerk_limited+none'])
@@ -310,6 +322,27 @@ def test_interpolant_is_the_controllers_polynomial():
             ours = interpolant(degree, p1 - p0, v0, a0, v1, a1, h)
             ours[0] += p0
             np.testing.assert_allclose(ours, theirs[:, 0].astype(float), rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize('fields', [3, 2, 1])
+def test_interpolate_samples_like_the_controller(fields):
+    """hermite.interpolate at any instants = the port's sample (position, velocity, accel.)."""
+    rng = np.random.default_rng(fields)
+    count, joints = 9, 2
+    offsets = np.cumsum(rng.integers(1_000_000, 300_000_000, count))
+    offsets -= offsets[0]
+    values = [rng.normal(size=(count, joints)) for _ in range(fields)]
+    points = [jtc.Point(int(offsets[k]), *(v[k].tolist() for v in values))
+              for k in range(count)]
+    stamp = 5_000_000_000
+    controller = jtc.Trajectory(stamp, points, stamp, points[0], np.longdouble)
+    instants = np.sort(rng.integers(0, offsets[-1] + 10 ** 8, 400))
+    instants[:count] = offsets  # on the points themselves too
+    ours = interpolate(offsets * 1e-9, *values, *([None] * (3 - fields)), instants * 1e-9)
+    theirs = np.array([controller.sample(stamp + int(k)) for k in instants], dtype=float)
+    theirs = theirs.transpose(1, 0, 2)  # (3, n, joints)
+    scale = np.max(np.abs(theirs), axis=1, keepdims=True)
+    np.testing.assert_allclose(ours / scale, theirs / scale, rtol=0, atol=1e-9)
 
 
 def _peano_kernel(degree, k, t, u):

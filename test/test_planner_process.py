@@ -17,12 +17,13 @@ import sys
 import threading
 import time
 
+import jtc
 import numpy as np
 import pytest
 
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner
-from vibration_shaping_ros.core.shaped_motion import synchronized
+from vibration_shaping_ros.core.shaped_motion import evaluate_schedule, synchronized
 from vibration_shaping_ros.nodes import planner_process
 from vibration_shaping_ros.nodes.planner_process import (
     BuildReply,
@@ -61,7 +62,7 @@ def holds(plans, time=-1.0):
 def service(synchronize=False, method='damped_jerk+zv'):
     plans = planners(method)
     worker = PlanningService()
-    assert worker.handle(Setup(3, NAMES, plans, RATE_HZ, synchronize)).generation == 3
+    assert worker.handle(Setup(3, NAMES, plans, synchronize)).generation == 3
     return worker, plans
 
 
@@ -157,7 +158,13 @@ def test_internal_errors_are_replies_not_crashes():
         worker.handle('what?')
 
 
-def test_planned_trajectory_samples_every_schedule_from_its_stamp():
+def test_planned_trajectory_is_the_motion_as_the_controller_interpolates_it():
+    """
+    The message is every joint's schedule (a replan included), as the controller runs it.
+
+    Its points, interpolated by the port of the joint_trajectory_controller (jtc.py), are the
+    motion within 1e-7 of each joint's range of motion.
+    """
     from rclpy.serialization import deserialize_message
     from trajectory_msgs.msg import JointTrajectory
 
@@ -172,26 +179,30 @@ def test_planned_trajectory_samples_every_schedule_from_its_stamp():
     assert reply.error is None
     message = deserialize_message(reply.data, JointTrajectory)
     assert list(message.joint_names) == list(NAMES)
-    assert message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec == stamp_ns
-    offsets = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
-                        for p in message.points])
-    assert offsets[0] == pytest.approx(1.0 / RATE_HZ, abs=1e-9)
-    assert np.allclose(np.diff(offsets), 1.0 / RATE_HZ, atol=2e-9)
-    ends = [replan.motions['a'].end_time, first.motions['b'].end_time,
-            first.motions['c'].end_time]
-    assert start + offsets[-1] >= max(ends) - 1e-9 > start + offsets[-2]
-    final = message.points[-1]
-    assert list(final.velocities) == [0.0] * 3 and list(final.accelerations) == [0.0] * 3
-    assert list(final.positions) == pytest.approx([-1.0, -0.6, 0.9], abs=1e-12)
-    a_old, a_new = decode(first.motions['a'].ref), decode(replan.motions['a'].ref)
-    for point, offset in zip(message.points[::7], offsets[::7]):
-        time = start + offset
-        expected = [(a_new if time >= a_new.valid_from else a_old).evaluate([time])[:3, 0],
-                    decode(first.motions['b'].ref).evaluate([time])[:3, 0],
-                    decode(first.motions['c'].ref).evaluate([time])[:3, 0]]
-        for j in range(3):
-            actual = (point.positions[j], point.velocities[j], point.accelerations[j])
-            assert np.allclose(actual, expected[j], rtol=0, atol=1e-9), (time, j)
+    stamp, names, received = jtc.points_of(message)
+    assert stamp == stamp_ns
+    assert jtc.validate(names, received, NAMES, stamp, stamp) is None
+    assert received[0].time_ns == 0 and reply.points == len(received)
+    assert reply.degree == 5 and all(len(p.accelerations) == 3 for p in received)
+    motions = {'a': [decode(ref) for ref in schedules['a']], 'b': [decode(schedules['b'][0])],
+               'c': [decode(schedules['c'][0])]}
+    end = max(schedule[-1].end_time for schedule in motions.values())
+    assert start + received[-1].time_ns * 1e-9 >= end - 1e-9
+    # fewer points than a 500 Hz grid over the same motion
+    assert len(received) < 0.5 * (end - start) * RATE_HZ
+    final = received[-1]
+    assert final.velocities == [0.0] * 3 and final.accelerations == [0.0] * 3
+    assert final.positions == pytest.approx([-1.0, -0.6, 0.9], abs=1e-12)
+    controller = jtc.Trajectory(stamp, received, stamp, received[0])
+    instants = np.linspace(0, received[-1].time_ns, 3001).astype(np.int64)
+    commanded = np.array([controller.sample(stamp + int(k)) for k in instants])  # (n, 3, j)
+    for j, name in enumerate(NAMES):
+        exact = evaluate_schedule(motions[name], start + instants * 1e-9)
+        span = max(np.ptp(exact[0]), 1e-3)
+        assert np.max(np.abs(commanded[:, 0, j] - exact[0])) <= 1e-7 * span, name
+        assert np.allclose(commanded[:, 1:, j].T, exact[1:3], rtol=0,
+                           atol=1e-6 * np.max(np.abs(exact[1:3]))), name
+    assert len(reply.relative_error) == 4 and reply.relative_error[0] <= 1e-7
 
 
 def test_the_planner_process_imports_no_rclpy(tmp_path):
@@ -264,7 +275,7 @@ def alive(pid):
 @pytest.fixture
 def planner():
     probe = Probe()
-    process = PlannerProcess(Setup(3, NAMES, planners(), RATE_HZ), probe.on_message,
+    process = PlannerProcess(Setup(3, NAMES, planners()), probe.on_message,
                              probe.on_fault, timeout=1.5)
     yield process, probe
     process.close()
@@ -283,7 +294,7 @@ def test_requests_go_through_the_child(planner):
     assert probe.wait_for(lambda: isinstance(probe.messages[-1], PlanReply))
     reply = probe.messages[-1]
     assert reply.serial == 7 and reply.motions['b'].goal == 0.5
-    process.configure(Setup(4, NAMES, planners('ruckig+zvd'), RATE_HZ))
+    process.configure(Setup(4, NAMES, planners('ruckig+zvd')))
     assert probe.wait_for(lambda: isinstance(probe.messages[-1], Ready)
                           and probe.messages[-1].generation == 4)
     assert process.send(request(8, holds(planners()), {'b': 0.5}, now=0.0, generation=4))
@@ -328,7 +339,7 @@ def test_a_hung_child_is_killed_and_restarted(planner):
 def test_a_child_that_cannot_start_is_retried(monkeypatch):
     monkeypatch.setattr(planner_process, 'RESTART_PAUSE_S', 0.05)
     probe = Probe()
-    process = PlannerProcess(Setup(3, NAMES, planners(), RATE_HZ), probe.on_message,
+    process = PlannerProcess(Setup(3, NAMES, planners()), probe.on_message,
                              probe.on_fault, timeout=5.0,
                              command=[sys.executable, '-c', 'import sys; sys.exit(3)'])
     try:
@@ -341,7 +352,7 @@ def test_a_child_that_cannot_start_is_retried(monkeypatch):
 
 def test_close_ends_the_child_and_a_lost_parent_too(tmp_path):
     probe = Probe()
-    process = PlannerProcess(Setup(3, NAMES, planners(), RATE_HZ), probe.on_message,
+    process = PlannerProcess(Setup(3, NAMES, planners()), probe.on_message,
                              probe.on_fault, timeout=5.0)
     assert ready(process, probe)
     pid = process.pid
@@ -353,8 +364,8 @@ def test_close_ends_the_child_and_a_lost_parent_too(tmp_path):
         'import sys, time\n'
         'from vibration_shaping_ros.nodes import planner_process as pp\n'
         'sys.path.insert(0, sys.argv[1])\n'
-        'from test_planner_process import planners, NAMES, RATE_HZ\n'
-        'p = pp.PlannerProcess(pp.Setup(0, NAMES, planners(), RATE_HZ), lambda m: None, '
+        'from test_planner_process import planners, NAMES\n'
+        'p = pp.PlannerProcess(pp.Setup(0, NAMES, planners()), lambda m: None, '
         'lambda r: None, 5.0)\n'
         'print(p.pid, flush=True)\n'
         'time.sleep(60)\n')
@@ -381,8 +392,13 @@ def test_close_ends_the_child_and_a_lost_parent_too(tmp_path):
                                    ['x' * k for k in range(1, 8)]])
 @pytest.mark.parametrize('count', [0, 1, 2, 7])
 @pytest.mark.parametrize('frame', ['', 'w', 'base_link'])
-def test_encoded_trajectory_is_what_rclpy_reads(names, count, frame):
-    """Every field back through rclpy's deserializer (names and frames of every length mod 4)."""
+@pytest.mark.parametrize('with_accelerations', [True, False])
+def test_encoded_trajectory_is_what_rclpy_reads(names, count, frame, with_accelerations):
+    """
+    Every field back through rclpy's deserializer (names and frames of every length mod 4).
+
+    Without accelerations (the points of a cubic interpolation) the field is empty.
+    """
     from rclpy.serialization import deserialize_message
     from trajectory_msgs.msg import JointTrajectory
 
@@ -391,8 +407,8 @@ def test_encoded_trajectory_is_what_rclpy_reads(names, count, frame):
     positions, velocities, accelerations = (rng.normal(size=(count, len(names)))
                                             for _ in range(3))
     stamp = -1_234_567_891 if count % 2 else 1_797_000_000_987_654_321
-    data = encode_joint_trajectory(stamp, names, times, positions, velocities, accelerations,
-                                   frame)
+    data = encode_joint_trajectory(stamp, names, times, positions, velocities,
+                                   accelerations if with_accelerations else None, frame)
     message = deserialize_message(data, JointTrajectory)
     assert message.header.frame_id == frame and list(message.joint_names) == names
     assert message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec == stamp
@@ -400,7 +416,8 @@ def test_encoded_trajectory_is_what_rclpy_reads(names, count, frame):
     for k, point in enumerate(message.points):
         assert list(point.positions) == positions[k].tolist()
         assert list(point.velocities) == velocities[k].tolist()
-        assert list(point.accelerations) == accelerations[k].tolist()
+        assert list(point.accelerations) == (accelerations[k].tolist() if with_accelerations
+                                             else [])
         assert len(point.effort) == 0
         assert (point.time_from_start.sec * 1_000_000_000 + point.time_from_start.nanosec
                 == times[k])

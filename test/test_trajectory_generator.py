@@ -15,6 +15,7 @@ import time
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from installed import installed_executable
+import jtc
 from node_harness import (CONFIG, load_config, NAMES, ROOT, SpinThread, wait_for,
                           write_config)
 import numpy as np
@@ -24,6 +25,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from vibration_shaping_ros.core.methods import MotionPlanner
+from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE
 from vibration_shaping_ros.nodes import planner_process, trajectory_generator
 from vibration_shaping_ros.nodes.parameters import ParameterError
 from vibration_shaping_ros.nodes.planner_process import BuildRequest
@@ -423,6 +425,12 @@ def test_goal_replaced_mid_motion_is_continuous_and_within_limits(harness):
 
 
 def test_planned_trajectory_is_valid_for_a_joint_trajectory_controller(harness):
+    """
+    The controller accepts the plan and, interpolating it, executes the planned motion.
+
+    Interpolated as the controller does (the port in jtc.py): within 1e-7 of the move in
+    position, and within the limits.
+    """
     harness.send_and_wait(['shoulder_pan', 'wrist'], [0.7, -1.2])
     motions = harness.node.motions
     goal_time = harness.node._last_goal_time
@@ -432,26 +440,33 @@ def test_planned_trajectory_is_valid_for_a_joint_trajectory_controller(harness):
                                       late.append, PLANNED_TRAJECTORY_QOS)
     assert harness.wait_for(lambda: late)
     plan = late[-1]
-    assert list(plan.joint_names) == NAMES
-    # stamped at the instant the goal was planned at
+    stamp, names, points = jtc.points_of(plan)
+    assert names == NAMES
+    assert jtc.validate(names, points, NAMES, stamp, stamp) is None
+    # stamped at the instant the goal was planned at, its first point there
     assert harness.node.stamp_time(plan.header.stamp) == goal_time
-    times = np.array([duration_seconds(p.time_from_start) for p in plan.points])
-    assert times[0] > 0.0 and np.all(np.diff(times) > 0.0)
-    assert np.allclose(np.diff(times), 1.0 / 500.0, atol=2e-9)
+    assert points[0].time_ns == 0
     end = max(m.end_time for m in motions.values())
-    assert goal_time + times[-1] >= end - 1e-9
-    assert goal_time + times[-2] < end
-    final = plan.points[-1]
-    assert list(final.velocities) == [0.0] * 4
-    assert list(final.accelerations) == [0.0] * 4
+    duration = points[-1].time_ns * 1e-9
+    assert goal_time + duration >= end - 1e-9 and goal_time + duration < end + 1e-6
+    assert len(points) < 0.5 * duration * 500.0  # fewer than one point per tick
+    final = points[-1]
+    assert final.velocities == [0.0] * 4 and final.accelerations == [0.0] * 4
     assert final.positions[0] == pytest.approx(0.7, abs=TIGHT)
     assert final.positions[3] == pytest.approx(-1.2, abs=TIGHT)
-    for point, offset in zip(plan.points[::25], times[::25]):
-        assert len(point.positions) == len(point.velocities) == len(point.accelerations) == 4
-        for j, name in enumerate(NAMES):
-            expected = motions[name].evaluate(np.array([goal_time + offset]))[:3, 0]
-            actual = (point.positions[j], point.velocities[j], point.accelerations[j])
-            assert np.allclose(actual, expected, atol=1e-7)
+    controller = jtc.Trajectory(stamp, points, stamp, points[0])
+    instants = np.linspace(0, points[-1].time_ns, 2001).astype(np.int64)
+    commanded = np.array([controller.sample(stamp + int(k)) for k in instants])
+    _, widths, _, c = controller.polynomials()
+    peaks = jtc.segment_peaks(c, widths[:, None])  # (3, segments, joints): |v|, |a|, |j|
+    for j, name in enumerate(NAMES):
+        expected = motions[name].evaluate(goal_time + instants * 1e-9)
+        span = max(np.ptp(expected[0]), 1e-3)
+        assert np.max(np.abs(commanded[:, 0, j] - expected[0])) <= 1e-7 * span, name
+        limits = motions[name].limits
+        for k, limit in enumerate((limits.max_velocity, limits.max_acceleration,
+                                   limits.max_jerk)):
+            assert np.max(peaks[k, :, j]) <= limit * (1 + LIMIT_TOLERANCE), (name, k)
 
 
 def test_parameter_change_waits_for_the_next_goal_from_rest(harness):
@@ -644,6 +659,14 @@ def test_diagnostics_report_state(harness):
     assert status.message.startswith('moving') and 'elbow' in values['moving_joints']
     assert float(values['planned_duration_s']) > 0.1
     assert values['planner.elbow'].startswith('damped_jerk')
+    # the ~/planned_trajectory published: its points and how close the controller follows it
+    assert harness.wait_for(lambda: int(harness.last_status()[1]['planned_points']) > 2,
+                            timeout=3.0)
+    status, values = harness.last_status()
+    assert values['planned_interpolation'] == 'quintic'
+    bound = dict(item.split() for item in values['planned_error_bound'].split(', '))
+    assert list(bound) == ['position', 'velocity', 'acceleration', 'jerk']
+    assert 0.0 <= float(bound['position']) <= 1e-7
     # and periodically, back to idle at the end
     assert harness.wait_for(lambda: harness.last_status()[0].message.startswith('idle'),
                             timeout=float(values['planned_duration_s']) + 3.0)

@@ -91,7 +91,9 @@ class ControllerPoints:
     points are for cubic interpolation (`degree` 3, else 5). `error_bound` (4, joints) bounds
     the difference between the controller's interpolation of the points (exact arithmetic)
     and the motion: position, velocity, acceleration, jerk (inf where the interpolation's
-    acceleration may jump), in the joints' units.
+    acceleration may jump), in the joints' units. `scale` (4, joints) is what the errors allowed
+    are relative to: each joint's range of motion (at least MIN_RANGE) and its velocity,
+    acceleration and jerk limits.
     """
 
     offsets_ns: np.ndarray
@@ -101,6 +103,13 @@ class ControllerPoints:
     accelerations: Optional[np.ndarray]
     degree: int
     error_bound: np.ndarray
+    scale: np.ndarray
+
+    def relative_error_bound(self) -> np.ndarray:
+        """Return the largest error_bound / scale over the joints: (4,) position .. jerk."""
+        with np.errstate(invalid='ignore'):
+            relative = np.where(np.isinf(self.scale), 0.0, self.error_bound / self.scale)
+        return np.max(relative, axis=1, initial=0.0)
 
 
 def schedule_derivatives(schedule: Sequence[ShapedMotion], times: ArrayLike, orders: int = 4,
@@ -383,4 +392,5 @@ def controller_points(schedules: Sequence[Sequence[ShapedMotion]], start: float,
     return ControllerPoints(offsets_ns=all_ticks, times=times, positions=states[0],
                             velocities=states[1],
                             accelerations=None if cubic else states[2], degree=degree,
-                            error_bound=bound)
+                            error_bound=bound,
+                            scale=np.array([[joint.range, *joint.limits] for joint in joints]).T)

@@ -32,9 +32,11 @@ A polynomial whose data are zero but at one end, (dp, dv, da) there, is dp b_0(s
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 import numpy as np
 from numpy.polynomial import Polynomial
+from numpy.typing import ArrayLike
 
 # Rows: coefficients of s^1..s^5 from (p1 - p0, v0 h, a0 h^2, v1 h, a1 h^2) (s = u / h).
 _QUINTIC = np.array([[0.0, 1.0, 0.0, 0.0, 0.0],
@@ -71,6 +73,49 @@ def interpolant(degree: int, delta: np.ndarray, v0: np.ndarray, a0: np.ndarray,
     normalised = data @ COEFFICIENTS[degree].T  # coefficients of s^1..s^5
     powers = h[..., None] ** np.arange(1, 6)
     return np.concatenate([np.zeros(delta.shape + (1,)), normalised / powers], axis=-1)
+
+
+def interpolate(times: ArrayLike, positions: ArrayLike, velocities: Optional[ArrayLike],
+                accelerations: Optional[ArrayLike], at: ArrayLike, orders: int = 3
+                ) -> np.ndarray:
+    """
+    Return the controller's interpolation of a trajectory's points at the instants `at`.
+
+    `times` (n,) strictly increase (s); `positions` (n, joints); `velocities` and
+    `accelerations` the same or None (the degree follows: quintic, cubic or line). At t in
+    [times[i], times[i + 1]) the segment from point i; before the first point its state,
+    after the last one the last point held (velocity and acceleration zero if not given).
+    Shape (orders, len(at), joints), derivatives 0..orders-1 (orders <= 6).
+    """
+    times = np.asarray(times, dtype=float)
+    positions = np.asarray(positions, dtype=float)
+    at = np.asarray(at, dtype=float)
+    zeros = np.zeros_like(positions)
+    degree = QUINTIC if accelerations is not None else CUBIC if velocities is not None else LINEAR
+    v = zeros if velocities is None else np.asarray(velocities, dtype=float)
+    a = zeros if accelerations is None else np.asarray(accelerations, dtype=float)
+    out = np.zeros((orders, len(at), positions.shape[1]))
+    segment = np.searchsorted(times, at, side='right') - 1
+    inside = (segment >= 0) & (segment < len(times) - 1)
+    k = segment[inside]
+    if len(k):
+        h = (times[k + 1] - times[k])[:, None]
+        c = interpolant(degree, positions[k + 1] - positions[k], v[k], a[k], v[k + 1],
+                        a[k + 1], h)  # (m, joints, 6)
+        c[..., 0] = positions[k]
+        u = (at[inside] - times[k])[:, None]
+        for order in range(orders):
+            powers = np.arange(order, 6)
+            factors = np.array([math.perm(int(n), order) for n in powers], dtype=float)
+            out[order, inside] = np.sum(c[..., order:] * factors
+                                        * u[..., None] ** (powers - order), axis=-1)
+    for mask, index in ((segment < 0, 0), (segment >= len(times) - 1, len(times) - 1)):
+        out[0, mask] = positions[index]
+        if orders > 1:
+            out[1, mask] = v[index]
+        if orders > 2:
+            out[2, mask] = a[index]
+    return out
 
 
 def _peak_on_unit(polynomial: Polynomial) -> float:

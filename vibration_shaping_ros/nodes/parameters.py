@@ -193,8 +193,8 @@ def declare_generator_parameters(node: Node) -> List[str]:
     """Declare every parameter of the trajectory generator; return the joint names."""
     names = declare_joint_parameters(node, with_limits=True)
     _declare(node, 'rate_hz', Parameter.Type.DOUBLE, _descriptor(
-        Parameter.Type.DOUBLE, 'Rate (Hz) of the joint_trajectory stream and of the samples '
-        'of planned_trajectory', '> 0; read-only', read_only=True), default=DEFAULT_RATE_HZ)
+        Parameter.Type.DOUBLE, 'Rate (Hz) of the joint_trajectory stream', '> 0; read-only',
+        read_only=True), default=DEFAULT_RATE_HZ)
     _declare(node, 'profile', Parameter.Type.STRING, _descriptor(
         Parameter.Type.STRING, 'Reference profile of each motion',
         'one of ' + ', '.join(PROFILE_NAMES)), default=DEFAULT_PROFILE)

@@ -35,7 +35,6 @@ from __future__ import annotations
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-import math
 from multiprocessing.connection import Connection
 import os
 import pickle
@@ -47,12 +46,10 @@ import time
 import traceback
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
-import numpy as np
-
+from vibration_shaping_ros.core.controller_points import controller_points
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.sampler import SampleTable
-from vibration_shaping_ros.core.shaped_motion import (evaluate_schedule, ShapedMotion,
-                                                      synchronized)
+from vibration_shaping_ros.core.shaped_motion import ShapedMotion, synchronized
 from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory
 
 PARENT_CHECK_S = 0.5
@@ -64,7 +61,6 @@ RESTART_PAUSE_MAX_S = 8.0
 STOP_TIMEOUT_S = 3.0  # the child has this long to exit once its socket is closed
 START_TIMEOUT_S = 60.0  # how long a Setup may take (imports after a start, auto's designs)
 DECODED_CACHE = 256  # decoded motions kept by the planner process
-_ZERO = 1e-12  # |velocity| below which the final planned point is exactly at rest
 
 
 # ---------------------------------------------------------------------------------------------
@@ -78,7 +74,6 @@ class Setup:
     generation: int
     joint_names: Tuple[str, ...]
     planners: Mapping[str, object]  # joint -> core MotionPlanner or AutoPlanner
-    rate_hz: float
     synchronize_joints: bool = False
 
 
@@ -200,12 +195,22 @@ class BuildRequest:
 
 @dataclass(frozen=True)
 class BuildReply:
-    """The serialized trajectory_msgs/JointTrajectory, or the error that prevented it."""
+    """
+    The serialized trajectory_msgs/JointTrajectory, or the error that prevented it.
+
+    `points` is its number of points, `degree` the controller's interpolation of them (5
+    quintic, 3 cubic), `relative_error` the bound on how far that interpolation may be from
+    the motion (position relative to the range of motion, velocity, acceleration and jerk to
+    their limits; largest over the joints).
+    """
 
     serial: int
     data: Optional[bytes] = None
     error: Optional[str] = None
     seconds: float = 0.0
+    points: int = 0
+    degree: int = 0
+    relative_error: Tuple[float, ...] = ()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -216,31 +221,6 @@ def decode(ref: MotionRef) -> ShapedMotion:
     """Return the core motion of `ref`."""
     motion = pickle.loads(ref.payload)
     return motion.delayed(ref.delay) if ref.delay else motion
-
-
-def planned_samples(schedules: Mapping[str, Sequence[ShapedMotion]],
-                    joint_names: Sequence[str], start: float, period: float
-                    ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """
-    Sample every joint's schedule from `start` until all rest, every `period` (s).
-
-    Return the offsets from `start` (s, (n,)) and the positions, velocities and
-    accelerations ((n, joints), in `joint_names` order): the points of ~/planned_trajectory.
-    Each schedule lists a joint's motions by valid_from (each taking over at its valid_from).
-    The first point is one period after `start`, the last one the first sample at or after
-    the end of the motion, at rest: the offsets strictly increase and the final velocity is
-    zero, as a joint_trajectory_controller requires.
-    """
-    end = max(schedule[-1].end_time for schedule in schedules.values())
-    count = max(1, math.ceil((end - start) / period - 1e-9))
-    offsets = period * np.arange(1, count + 1)
-    states = [evaluate_schedule(schedules[name], start + offsets) for name in joint_names]
-    positions = np.array([s[0] for s in states]).T
-    velocities = np.array([s[1] for s in states]).T
-    accelerations = np.array([s[2] for s in states]).T
-    velocities[-1][np.abs(velocities[-1]) < _ZERO] = 0.0
-    accelerations[-1][np.abs(accelerations[-1]) < _ZERO] = 0.0
-    return offsets, positions, velocities, accelerations
 
 
 class PlanningService:
@@ -334,21 +314,28 @@ class PlanningService:
                          seconds=time.perf_counter() - began)
 
     def build(self, request: BuildRequest) -> BuildReply:
-        """Sample the schedules (planned_samples) and encode ~/planned_trajectory."""
+        """
+        Encode ~/planned_trajectory: the controller points of every joint's schedule.
+
+        The points (core/controller_points) are placed so that a joint_trajectory_controller's
+        interpolation of them is the motion, within their error bound, from the first point at
+        the stamp (time_from_start 0) until every joint rests.
+        """
         began = time.perf_counter()
         try:
             setup = self._setup
-            schedules = {name: [self._motion(ref) for ref in refs]
-                         for name, refs in request.schedules.items()}
-            offsets, positions, velocities, accelerations = planned_samples(
-                schedules, setup.joint_names, request.start, 1.0 / setup.rate_hz)
+            schedules = [[self._motion(ref) for ref in request.schedules[name]]
+                         for name in setup.joint_names]
+            points = controller_points(schedules, request.start)
             data = encode_joint_trajectory(request.stamp_ns, setup.joint_names,
-                                           np.rint(offsets * 1e9).astype(np.int64), positions,
-                                           velocities, accelerations)
+                                           points.offsets_ns, points.positions,
+                                           points.velocities, points.accelerations)
         except Exception:
             return BuildReply(request.serial, error=traceback.format_exc(),
                               seconds=time.perf_counter() - began)
-        return BuildReply(request.serial, data, seconds=time.perf_counter() - began)
+        return BuildReply(request.serial, data, seconds=time.perf_counter() - began,
+                          points=len(points.offsets_ns), degree=points.degree,
+                          relative_error=tuple(points.relative_error_bound().tolist()))
 
 
 def serve(connection: Connection, service: Optional[PlanningService] = None) -> None:

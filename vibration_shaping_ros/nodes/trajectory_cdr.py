@@ -16,7 +16,7 @@ deserializing it with rclpy.
 from __future__ import annotations
 
 import struct
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -56,12 +56,13 @@ class _Writer:
 _UINT32 = struct.Struct('<I')
 
 
-def _point_layout(start: int, joints: int) -> Tuple[Dict[str, int], int]:
+def _point_layout(start: int, joints: int, fields_with_values: Sequence[str]
+                  ) -> Tuple[Dict[str, int], int]:
     """
     Field offsets (relative to the point) and size of a JointTrajectoryPoint at `start`.
 
-    `start` is the point's offset from the end of the encapsulation header; positions,
-    velocities and accelerations have `joints` values, effort none.
+    `start` is the point's offset from the end of the encapsulation header; the fields named in
+    `fields_with_values` have `joints` values, the others (effort at least) none.
     """
     offset = start
     fields: Dict[str, int] = {}
@@ -75,7 +76,7 @@ def _point_layout(start: int, joints: int) -> Tuple[Dict[str, int], int]:
 
     for name in ('positions', 'velocities', 'accelerations', 'effort'):
         put(f'{name}_length', 4)
-        put(name, 8, joints if name != 'effort' else 0)
+        put(name, 8, joints if name in fields_with_values else 0)
     put('sec', 4)
     put('nanosec', 4)
     return fields, offset - start
@@ -97,18 +98,21 @@ def _point_dtype(fields: Dict[str, int], size: int, joints: int) -> np.dtype:
 
 def encode_joint_trajectory(stamp_ns: int, joint_names: Sequence[str],
                             times_from_start_ns: np.ndarray, positions: np.ndarray,
-                            velocities: np.ndarray, accelerations: np.ndarray,
+                            velocities: np.ndarray, accelerations: Optional[np.ndarray],
                             frame_id: str = '') -> bytes:
     """
     Return the serialized JointTrajectory of these points (effort empty).
 
     `times_from_start_ns` (n,) are integer nanoseconds; `positions`, `velocities` and
-    `accelerations` have shape (n, len(joint_names)). The header is stamped `stamp_ns`.
+    `accelerations` have shape (n, len(joint_names)); `accelerations` None leaves every
+    point's accelerations empty (a controller then interpolates cubically). The header is
+    stamped `stamp_ns`.
     """
     joints = len(joint_names)
     times = np.asarray(times_from_start_ns, dtype=np.int64)
-    arrays = [np.asarray(values, dtype=float).reshape(len(times), joints)
-              for values in (positions, velocities, accelerations)]
+    given = {name: np.asarray(values, dtype=float).reshape(len(times), joints)
+             for name, values in (('positions', positions), ('velocities', velocities),
+                                  ('accelerations', accelerations)) if values is not None}
     writer = _Writer()
     writer.header(stamp_ns, frame_id)
     writer.uint32(joints)
@@ -124,15 +128,14 @@ def encode_joint_trajectory(stamp_ns: int, joint_names: Sequence[str],
     chunks = []
     first = 0
     while first < len(times):
-        fields, size = _point_layout(start, joints)
-        following = _point_layout(start + size, joints)
+        fields, size = _point_layout(start, joints, tuple(given))
+        following = _point_layout(start + size, joints, tuple(given))
         count = 1 if following[1] != size or following[0] != fields else len(times) - first
         points = np.zeros(count, dtype=_point_dtype(fields, size, joints))
         chosen = slice(first, first + count)
-        for name in ('positions', 'velocities', 'accelerations'):
-            points[f'{name}_length'] = joints
-        points['effort_length'] = 0
-        for name, values in zip(('positions', 'velocities', 'accelerations'), arrays):
+        for name in ('positions', 'velocities', 'accelerations', 'effort'):
+            points[f'{name}_length'] = joints if name in given else 0
+        for name, values in given.items():
             if joints:
                 points[name] = values[chosen]
         seconds, nanoseconds = np.divmod(times[chosen], _NS)
@@ -164,11 +167,11 @@ class SetpointEncoder:
             writer.string(name)
         writer.uint32(1)
         start = len(writer.buffer)
-        fields, _ = _point_layout(start - _ORIGIN, joints)
+        state = ('positions', 'velocities', 'accelerations')
+        fields, _ = _point_layout(start - _ORIGIN, joints, state)
         self._stamp_at = _ORIGIN
         self._values = struct.Struct(f'<{joints}d')
-        self._at: List[int] = [start + fields[name]
-                               for name in ('positions', 'velocities', 'accelerations')]
+        self._at: List[int] = [start + fields[name] for name in state]
 
     def encode(self, stamp_ns: int, positions: Sequence[float], velocities: Sequence[float],
                accelerations: Sequence[float]) -> bytes:

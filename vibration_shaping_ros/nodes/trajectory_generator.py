@@ -9,8 +9,10 @@ Topics (names relative to the node's namespace):
   joint_trajectory     trajectory_msgs/JointTrajectory out: one point per tick at rate_hz,
                        the planned motion sampled at header.stamp (time_from_start 0)
   ~/planned_trajectory trajectory_msgs/JointTrajectory out (transient local, depth 1): the
-                       whole motion after each plan, sampled at rate_hz, for a
-                       joint_trajectory_controller (built when no goal waits, or once it has
+                       whole motion after each plan, for a joint_trajectory_controller: the
+                       points of core/controller_points, whose interpolation by the
+                       controller is the motion (the first at header.stamp; built when no
+                       goal waits, or once it has
                        been wanted for PLANNED_MAX_DEFER: plans in between are published
                        together, as one)
   /diagnostics         diagnostic_msgs/DiagnosticArray out: ~1 Hz, and within
@@ -229,6 +231,8 @@ class TrajectoryGenerator(Node):
         self._planned_due = False  # a plan is not yet in ~/planned_trajectory
         self._planned_wanted: Optional[float] = None  # monotonic instant a plan became wanted
         self._build_in_flight = False
+        # the last ~/planned_trajectory published: its points, interpolation degree and bound
+        self._planned_points: Tuple[int, int, Tuple[float, ...]] = (0, 0, ())
 
         self._encoder = SetpointEncoder(self._names)
         self._setpoint_pub = self.create_publisher(JointTrajectory, 'joint_trajectory', 10)
@@ -301,7 +305,7 @@ class TrajectoryGenerator(Node):
 
     def _setup(self) -> Setup:
         config = self._config
-        return Setup(self._generation, self._names, dict(config.planners), config.rate_hz,
+        return Setup(self._generation, self._names, dict(config.planners),
                      config.synchronize_joints)
 
     # ---- parameters -------------------------------------------------------------------------
@@ -567,6 +571,9 @@ class TrajectoryGenerator(Node):
             publish = reply.data is not None and not self._stopping
             if publish:
                 self._planned_wanted = None if not self._planned_due else monotonic()
+            if publish:
+                self._planned_points = (reply.points, reply.degree, reply.relative_error)
+                self._diagnostics_due = True
         if reply.error is not None:
             self.get_logger().error(f'building ~/planned_trajectory failed:\n{reply.error}')
         if publish and self.context.ok():
@@ -632,6 +639,7 @@ class TrajectoryGenerator(Node):
             planned_duration, planned_end = self._planned_duration, self._planned_end
             lookahead = self._lookahead
             planning, round_trip = self._planning_s, self._round_trip_s
+            points, degree, relative_error = self._planned_points
         state = planner.state
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: motion'
@@ -667,6 +675,11 @@ class TrajectoryGenerator(Node):
             ('planner_last_fault', planner.last_fault or ''),
             ('planning_s', f'{planning:.6f}'),
             ('planner_round_trip_s', f'{round_trip:.6f}'),
+            ('planned_points', str(points)),
+            ('planned_interpolation', {5: 'quintic', 3: 'cubic'}.get(degree, '')),
+            ('planned_error_bound', ', '.join(
+                f'{name} {value:.1e}' for name, value in zip(
+                    ('position', 'velocity', 'acceleration', 'jerk'), relative_error))),
         ]
         values += [(f'planner.{name}', joint_planner.describe())
                    for name, joint_planner in config.planners.items()]

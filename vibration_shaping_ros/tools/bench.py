@@ -54,6 +54,7 @@ from . import executables
 from .arguments import UsageError
 from .executables import PACKAGE
 from ..core.flexible_axis import FlexibleAxis
+from ..core.hermite import interpolate
 from ..core.limits import JointLimits, Mode
 from ..core.methods import MotionPlanner
 
@@ -974,24 +975,19 @@ def _against_plan(plan: Dict[str, Any], stamp: np.ndarray, positions: np.ndarray
     """
     Return the stream's time offsets (s) against the published plan and its largest error.
 
-    Over the samples stamped inside the plan: the plan is expanded to second order around its
-    nearest point, and an offset dt means the sample equals the plan dt after its stamp.
+    Over the samples stamped inside the plan: the plan is what a joint_trajectory_controller
+    executes of it (core/hermite.interpolate), and an offset dt means the sample equals the
+    plan dt after its stamp.
     """
-    start = plan['start_ns']
     offsets = plan['offsets']
-    relative = (stamp - start) * 1e-9
+    relative = (stamp - plan['start_ns']) * 1e-9
     inside = (relative >= offsets[0]) & (relative <= offsets[-1])
     if not np.any(inside):
         return np.array([]), None
     relative, positions = relative[inside], positions[inside]
-    index = np.clip(np.searchsorted(offsets, relative), 0, len(offsets) - 1)
-    previous = np.clip(index - 1, 0, len(offsets) - 1)
-    nearer = np.abs(offsets[previous] - relative) < np.abs(offsets[index] - relative)
-    index = np.where(nearer, previous, index)
-    dt = (relative - offsets[index])[:, None]
-    velocity = plan['velocities'][index]
-    expected = (plan['positions'][index] + velocity * dt
-                + 0.5 * plan['accelerations'][index] * dt * dt)
+    accelerations = plan['accelerations'] if plan['accelerations'].size else None
+    expected, velocity = interpolate(offsets, plan['positions'], plan['velocities'],
+                                     accelerations, relative, orders=2)
     error = positions - expected
     speed = np.sum(velocity * velocity, axis=1)
     fast = speed > 0.04 * np.max(speed) if np.max(speed) > 0 else np.zeros(len(speed), bool)

@@ -5,7 +5,8 @@ A ros2_control joint_trajectory_controller interpolates between the points of a 
 quintic matching p, v, a at both ends; core/hermite.py). Two ways of writing the same planned
 motion of the example arm as points:
 
-- before: the motion sampled every 1 / RATE_HZ s (the node's ~/planned_trajectory so far);
+- before: the motion sampled every 1 / RATE_HZ s (the node's ~/planned_trajectory until it
+  used controller_points);
 - after: core.controller_points (a point at every instant where a derivative jumps, between
   them only as many as the Hermite error bound asks for).
 
