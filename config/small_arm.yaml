@@ -58,8 +58,10 @@
     # (the simulated plant below is 2 to 4 % off this model)
     auto_tolerance: 0.0001
     auto_uncertainty: 0.05
-    # true: the joints of a goal from rest arrive together
-    synchronize_joints: false
+    # how the joints of a goal move together: none (each as fast as it can), time (those
+    # from rest arrive together), phase (on the straight line in joint space, one filter chain
+    # holding every mode of the goal's joints; not with profile auto)
+    synchronization: none
 
 /**/flexible_axis_sim:
   ros__parameters:

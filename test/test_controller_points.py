@@ -40,8 +40,10 @@ from vibration_shaping_ros.core.methods import MotionPlanner, PROFILES
 from vibration_shaping_ros.core.shaped_motion import (evaluate_schedule, LIMIT_TOLERANCE,
                                                       synchronized)
 from vibration_shaping_ros.core.shapers import SHAPER_NAMES
+from vibration_shaping_ros.core.synchronization import phase_planned, SYNCHRONIZATIONS
 
 POSITION_TARGET = 1e-7  # of each joint's range of motion
+PHASE_SHAPERS = ('none', 'zv')  # the arm's five modes: few enough impulses for phase
 STAMP_NS = 1_000_000_000  # header.stamp of the messages built here (nonzero: absolute)
 
 
@@ -206,11 +208,15 @@ def arm_motions(draw, profiles=PROFILES + ('auto',), shapers=SHAPER_NAMES):
     """
     Schedules of the arm's joints and a message start, as the node makes them.
 
-    Every joint planned from rest at 0 (with `synchronized`, stretched to end together, as
-    the node's synchronize_joints does), some replanned once or twice from a common instant.
+    Every joint planned from rest at 0, synchronised as the node's `synchronization` does
+    (none; time: stretched to end together; phase: one line, one chain), some replanned once
+    or twice from a common instant (each on its own: a phase motion replanned off its line).
     """
     profile = draw(st.sampled_from(profiles))
     shaper = 'auto' if profile == 'auto' else draw(st.sampled_from(shapers))
+    synchronization = draw(st.sampled_from(('none', 'time')
+                                           if profile == 'auto' or shaper not in PHASE_SHAPERS
+                                           else SYNCHRONIZATIONS))
     if profile == 'auto':
         planners = auto_planners()
     else:
@@ -218,9 +224,12 @@ def arm_motions(draw, profiles=PROFILES + ('auto',), shapers=SHAPER_NAMES):
     # (the core plans moves shorter than 1e-12 as none: no goals that close to the start)
     positions = [st.one_of(st.just(0.0), st.floats(limits.min_position, limits.max_position)
                            .filter(lambda g: abs(g) > 1e-6)) for limits, _ in ARM]
-    motions = [planner.plan(0.0, draw(goals), 0.0) for planner, goals in zip(planners, positions)]
-    together = draw(st.booleans())
-    if together:
+    targets = [draw(goals) for goals in positions]
+    if synchronization == 'phase':
+        motions = phase_planned(planners, [0.0] * len(planners), targets, 0.0)
+    else:
+        motions = [planner.plan(0.0, goal, 0.0) for planner, goal in zip(planners, targets)]
+    if synchronization == 'time':
         motions = synchronized(motions)
     schedules = []
     replan = draw(st.floats(0.0, 1.5))
@@ -246,7 +255,7 @@ def arm_motions(draw, profiles=PROFILES + ('auto',), shapers=SHAPER_NAMES):
             starts.append(replanned.valid_from)
         schedules.append(schedule)
     start = draw(st.sampled_from(starts)) - draw(st.sampled_from([0.0, 0.0123456789]))
-    method = f'{profile}+{shaper}' + (' synchronized' if together else '')
+    method = f'{profile}+{shaper} {synchronization}'
     return method, schedules, max(0.0, start)
 
 

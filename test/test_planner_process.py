@@ -24,6 +24,8 @@ import pytest
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.shaped_motion import evaluate_schedule, synchronized
+from vibration_shaping_ros.core.synchronization import (path_deviation, phase_planned,
+                                                        phase_replanned, SYNCHRONIZATIONS)
 from vibration_shaping_ros.nodes import planner_process
 from vibration_shaping_ros.nodes.planner_process import (
     BuildReply,
@@ -59,10 +61,10 @@ def holds(plans, time=-1.0):
             for name, planner in plans.items()}
 
 
-def service(synchronize=False, method='damped_jerk+zv'):
+def service(synchronization='none', method='damped_jerk+zv'):
     plans = planners(method)
     worker = PlanningService()
-    assert worker.handle(Setup(3, NAMES, plans, synchronize)).generation == 3
+    assert worker.handle(Setup(3, NAMES, plans, synchronization)).generation == 3
     return worker, plans
 
 
@@ -115,7 +117,7 @@ def test_the_table_sent_samples_the_motion():
 
 
 def test_synchronized_batch_from_rest_ends_together():
-    worker, plans = service(synchronize=True)
+    worker, plans = service('time')
     reply = worker.handle(request(1, holds(plans), {'a': 1.0, 'b': -0.4, 'c': 0.3}, now=0.0))
     ends = [reply.motions[name].end_time for name in NAMES]
     assert max(ends) - min(ends) < 1e-9
@@ -123,6 +125,55 @@ def test_synchronized_batch_from_rest_ends_together():
                              zip(NAMES, (1.0, -0.4, 0.3))])
     for name, motion in zip(NAMES, expected):
         assert same_motion(reply.motions[name].motion, motion)
+
+
+def test_path_deviation_of_batches_from_rest():
+    """Reported for 'none' and 'time' (the core's measure), zero for 'phase'."""
+    goals = {'a': 1.0, 'b': -0.4, 'c': 0.3}
+    deviations = {}
+    for synchronization in SYNCHRONIZATIONS:
+        worker, plans = service(synchronization, 'ruckig+zv')
+        reply = worker.handle(request(1, holds(plans), goals, now=0.0))
+        assert reply.synchronization == synchronization and reply.note == ''
+        motions = [reply.motions[name].motion for name in NAMES]
+        expected = path_deviation(motions, [0.1] * 3, [goals[name] for name in NAMES])
+        deviations[synchronization] = reply.path_deviation
+        assert reply.path_deviation == pytest.approx(expected, abs=1e-12)
+    assert deviations['none'] > deviations['time'] > 1e-3 and deviations['phase'] == 0.0
+    # one joint: nothing to synchronise, no deviation
+    worker, plans = service('phase', 'ruckig+zv')
+    reply = worker.handle(request(1, holds(plans), {'a': 0.5}, now=0.0))
+    assert reply.synchronization == 'none' and reply.path_deviation is None
+
+
+def test_phase_batches_are_the_cores_and_fall_back_to_time_off_the_line():
+    worker, plans = service('phase', 'ruckig+zv')
+    goals = {'a': 1.0, 'b': -0.4, 'c': 0.3}
+    first = worker.handle(request(1, holds(plans), goals, now=0.0))
+    expected = phase_planned([plans[n] for n in NAMES], [0.1] * 3, [goals[n] for n in NAMES],
+                             0.0)
+    for name, motion in zip(NAMES, expected):
+        assert same_motion(first.motions[name].motion, motion)
+        assert first.motions[name].from_rest
+    bases = {name: first.motions[name] for name in NAMES}
+    # on the line (60 % of the way): one phase motion again
+    along = {name: 0.1 + 0.6 * (goals[name] - 0.1) for name in NAMES}
+    kept = worker.handle(request(2, bases, along, now=0.3, replan_at=0.32))
+    assert kept.synchronization == 'phase' and kept.note == '' and not kept.failed
+    replanned, _ = phase_replanned([bases[n].motion for n in NAMES], 0.32,
+                                   [along[n] for n in NAMES])
+    for name, motion in zip(NAMES, replanned):
+        assert same_motion(kept.motions[name].motion, motion)
+    # off the line: per joint, said so
+    off = worker.handle(request(3, bases, {'a': 0.2, 'b': 0.2, 'c': 0.2}, now=0.3,
+                                replan_at=0.32))
+    assert off.synchronization == 'time' and 'off the line' in off.note
+    for name in NAMES:
+        assert same_motion(off.motions[name].motion, bases[name].motion.replanned(0.32, 0.2))
+    # a phase plan that cannot be made rejects the batch
+    worker, plans = service('phase', 'ruckig+zv')
+    reply = worker.handle(request(1, holds(plans), {'a': 5.0, 'b': 0.0}, now=0.0))
+    assert reply.rejected is not None and 'in phase' in reply.rejected and not reply.motions
 
 
 def test_failed_replans_and_rejected_batches(monkeypatch):

@@ -19,8 +19,9 @@ from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner, UNBOUNDED_JERK_PROFILES
 from vibration_shaping_ros.core.metrics import residual_amplitude
 from vibration_shaping_ros.core.shaped_motion import LIMIT_TOLERANCE, synchronized
-from vibration_shaping_ros.core.synchronization import (path_deviation, phase_modes,
-                                                        phase_planned, phase_replanned)
+from vibration_shaping_ros.core.synchronization import (check_phase, path_deviation,
+                                                        phase_modes, phase_planned,
+                                                        phase_replanned)
 
 LIMITS = (JointLimits(1.5, 8.0, 150.0, -3.0, 3.0), JointLimits(1.0, 4.0, 40.0),
           JointLimits(3.0, 12.0, 200.0), JointLimits(2.0, 10.0, 400.0))
@@ -28,10 +29,9 @@ MODES = ((Mode(5.0, 0.05), Mode(17.0, 0.02)), (Mode(2.5, 0.02),),
          (Mode(12.0, 0.05),), (Mode(31.0, 0.08),))
 STARTS = (0.0, 0.2, -0.3, 0.1)
 GOALS = (1.0, -0.4, 0.9, -1.2)
-METHODS = ('damped_jerk+zv', 'ruckig+zvd', 'jerk_limited+none', 'quintic+ei', 'trapezoid+zv',
+# (the four joints hold five modes: zv's 2 impulses per mode make 32, MAX_PHASE_IMPULSES)
+METHODS = ('damped_jerk+zv', 'ruckig+zv', 'jerk_limited+none', 'quintic+zv', 'trapezoid+zv',
            'cubic+zv')
-CHEAP = ('damped_jerk+zv', 'ruckig+zv', 'jerk_limited+none', 'quintic+zv', 'trapezoid+zv',
-         'cubic+none')  # shapers of a few impulses per mode: 5 modes make 2^5 at most
 
 
 def planners(method):
@@ -46,7 +46,7 @@ def dense(motions, count=4001):
     return times, np.array([m.evaluate(times) for m in motions])  # (joints, 4, n)
 
 
-def check_phase(motions, starts, goals, limits):
+def check_on_line(motions, starts, goals, limits):
     """On the line from starts to goals (relative 1e-12), at the goals, within the limits."""
     times, values = dense(motions)
     deltas = np.subtract(goals, starts)
@@ -68,7 +68,7 @@ def check_phase(motions, starts, goals, limits):
 @pytest.mark.parametrize('method', METHODS)
 def test_phase_motion_is_the_straight_line_within_every_limit(method):
     motions = phase_planned(planners(method), STARTS, GOALS, 2.0)
-    check_phase(motions, STARTS, GOALS, LIMITS)
+    check_on_line(motions, STARTS, GOALS, LIMITS)
     assert path_deviation(motions, STARTS, GOALS) <= 1e-12
     # one end for all, one filter chain for all, holding every mode of every joint
     assert len({m.end_time for m in motions}) == 1
@@ -77,7 +77,7 @@ def test_phase_motion_is_the_straight_line_within_every_limit(method):
         assert all(math.isinf(m.limits.max_jerk) for m in motions)
 
 
-@pytest.mark.parametrize('method', ['damped_jerk+zv', 'ruckig+zvd', 'quintic+zv'])
+@pytest.mark.parametrize('method', ['damped_jerk+zv', 'ruckig+zv', 'quintic+zv'])
 def test_each_joint_cancels_the_modes_of_every_joint(method):
     """Every joint's motion leaves every mode of the goal's joints at rest (to rounding)."""
     motions = phase_planned(planners(method), STARTS, GOALS, 0.0)
@@ -94,9 +94,9 @@ def test_each_joint_cancels_the_modes_of_every_joint(method):
 
 
 def test_none_and_time_leave_the_line_and_phase_does_not():
-    none = [p.plan(s, g) for p, s, g in zip(planners('ruckig+zvd'), STARTS, GOALS)]
+    none = [p.plan(s, g) for p, s, g in zip(planners('ruckig+zv'), STARTS, GOALS)]
     time_ = synchronized(none)
-    phase = phase_planned(planners('ruckig+zvd'), STARTS, GOALS, 0.0)
+    phase = phase_planned(planners('ruckig+zv'), STARTS, GOALS, 0.0)
     deviations = [path_deviation(m, STARTS, GOALS) for m in (none, time_, phase)]
     assert deviations[0] > deviations[1] > 1e-3 > 1e-12 > deviations[2]
 
@@ -132,7 +132,9 @@ def test_non_moving_joints_rest_and_a_goal_at_the_start_holds():
     motions = phase_planned(planners('ruckig+zvd'), STARTS, goals, 0.0)
     for j in (1, 3):
         values = motions[j].evaluate(np.linspace(0.0, 3.0, 301))
-        assert np.all(values[0] == STARTS[j]) and np.all(values[1:] == 0.0)
+        # (as the joint's own planner rests: planned to where it is, to rounding)
+        np.testing.assert_allclose(values[0], STARTS[j], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(values[1:], 0.0, rtol=0, atol=1e-15)
     # only the moving joints' modes are shaped
     shaped = phase_planned(planners('ruckig+zvd'), STARTS, goals, 0.0)[0].shaper
     expected = planners('ruckig+zvd')[0]
@@ -140,7 +142,9 @@ def test_non_moving_joints_rest_and_a_goal_at_the_start_holds():
     assert shaped.duration == pytest.approx(both.plan(0.0, 1.0).shaper.duration)
     assert shaped.duration > expected.plan(0.0, 1.0).shaper.duration
     still = phase_planned(planners('ruckig+zvd'), STARTS, STARTS, 0.0)
-    assert all(m.end_time <= 0.01 for m in still)
+    for motion, start in zip(still, STARTS):
+        values = motion.evaluate(np.linspace(0.0, 3.0, 301))
+        np.testing.assert_allclose(values[0], start, rtol=0, atol=1e-15)
 
 
 def test_phase_needs_one_method_and_goals_within_bounds():
@@ -149,7 +153,18 @@ def test_phase_needs_one_method_and_goals_within_bounds():
     with pytest.raises(ValueError, match='one method'):
         phase_planned(mixed, STARTS, GOALS, 0.0)
     with pytest.raises(ValueError):
-        phase_planned(planners('ruckig+zvd'), STARTS, (3.5, 0.0, 0.0, 0.0), 0.0)
+        phase_planned(planners('ruckig+zv'), STARTS, (3.5, 0.0, 0.0, 0.0), 0.0)
+
+
+def test_phase_refuses_shapers_of_too_many_impulses():
+    """ZVD on five modes is 243 impulses: refused, with the way out; on two modes, planned."""
+    with pytest.raises(ValueError, match='243 impulses'):
+        check_phase(planners('ruckig+zvd'))
+    with pytest.raises(ValueError, match='243 impulses'):
+        phase_planned(planners('ruckig+zvd'), STARTS, GOALS, 0.0)
+    check_phase(planners('ruckig+zv'))
+    two = phase_planned(planners('ruckig+zvd'), STARTS, (STARTS[0], -0.4, 0.9, STARTS[3]), 0.0)
+    assert len(two[1].shaper.times) == 9  # zvd for 2.5 and 12 Hz
 
 
 @pytest.mark.parametrize('method', ['damped_jerk+zv', 'ruckig+zv', 'trapezoid+zv'])
@@ -188,11 +203,11 @@ def test_replan_on_the_line_stays_on_it_and_is_continuous(method, fraction):
 
 
 def test_replans_that_cannot_stay_phase_say_why():
-    motions = phase_planned(planners('ruckig+zvd'), STARTS, GOALS, 0.0)
+    motions = phase_planned(planners('ruckig+zv'), STARTS, GOALS, 0.0)
     at = 0.4 * motions[0].end_time
     result, why = phase_replanned(motions, at, (0.5, 0.5, 0.5, 0.5))
     assert result is None and 'off the line' in why
-    separate = [p.plan(s, g) for p, s, g in zip(planners('ruckig+zvd'), STARTS, GOALS)]
+    separate = [p.plan(s, g) for p, s, g in zip(planners('ruckig+zv'), STARTS, GOALS)]
     result, why = phase_replanned(separate, at, GOALS)
     assert result is None and 'one phase motion' in why
     result, why = phase_replanned(motions, motions[0].end_time + 1.0, GOALS)
@@ -200,7 +215,7 @@ def test_replans_that_cannot_stay_phase_say_why():
 
 
 @example_settings(30)
-@given(method=st.sampled_from(CHEAP),
+@given(method=st.sampled_from(METHODS),
        starts=st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4),
        goals=st.lists(st.floats(-2.0, 2.0), min_size=4, max_size=4),
        still=st.sets(st.integers(0, 3), max_size=2))
@@ -209,4 +224,4 @@ def test_phase_property(method, starts, goals, still):
     if max(abs(g - s) for s, g in zip(starts, goals)) < 1e-3:
         return
     motions = phase_planned(planners(method), starts, goals, 0.0)
-    check_phase(motions, starts, goals, LIMITS)
+    check_on_line(motions, starts, goals, LIMITS)

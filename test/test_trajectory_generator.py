@@ -182,6 +182,9 @@ BAD_YAML = {
     'negative rate': ((OWN, 'rate_hz'), -1.0, 'rate_hz'),
     'no joints': ((GENERIC, 'joint_names'), [], 'joint_names'),
     'duplicated joints': ((GENERIC, 'joint_names'), ['elbow', 'elbow'], 'joint_names'),
+    'unknown synchronization': ((OWN, 'synchronization'), 'both', 'synchronization'),
+    'the replaced synchronize_joints': ((OWN, 'synchronize_joints'), True,
+                                        'synchronize_joints'),
 }
 
 
@@ -219,7 +222,9 @@ BAD_SET = {
     'unknown shaper': ([Parameter('shaper', value='zz')], 'shaper'),
     'negative jerk': ([Parameter('joints.wrist.max_jerk', value=-5.0)], 'joints.wrist.max_jerk'),
     'read-only rate': ([Parameter('rate_hz', value=100.0)], 'read-only'),
-    'synchronize as a string': ([Parameter('synchronize_joints', value='yes')], 'type'),
+    'unknown synchronization': ([Parameter('synchronization', value='both')],
+                                'choose from none, time, phase'),
+    'synchronization not a string': ([Parameter('synchronization', value=True)], 'type'),
 }
 
 
@@ -534,7 +539,7 @@ def test_synchronized_joints_arrive_together_and_the_stream_follows(harness):
     assert abs(independent['elbow'].end_time - independent['wrist'].end_time) > 0.05
     assert harness.wait_for(lambda: node._now() > max(m.end_time for m in
                                                       independent.values()) + 0.05)
-    result = node.set_parameters([Parameter('synchronize_joints', value=True)])[0]
+    result = node.set_parameters([Parameter('synchronization', value='time')])[0]
     assert result.successful, result.reason
     start = node._now()
     harness.send_and_wait(['shoulder_pan', 'shoulder_lift', 'elbow', 'wrist'],
@@ -548,6 +553,60 @@ def test_synchronized_joints_arrive_together_and_the_stream_follows(harness):
     rows = _stream(harness, since=start)
     _check_stream_matches(rows, motions)
     assert rows[-1][1] == pytest.approx([0.9, -0.4, -0.5, 0.6], abs=TIGHT)
+
+
+def test_phase_goals_move_on_the_straight_line_and_replans_stay_on_it(harness):
+    """With phase the stream is on the line; a goal on it keeps phase, one off it is time."""
+    node = harness.node
+    result = node.set_parameters([Parameter('synchronization', value='phase')])[0]
+    assert result.successful, result.reason
+    start = node._now()
+    goals = [0.9, -0.4, -0.5, 0.6]
+    harness.send_and_wait(NAMES, goals)
+    motions = node.motions
+    assert len({m.end_time for m in motions.values()}) == 1
+    assert harness.wait_for(lambda: harness.last_status()[1]['last_synchronization'] == 'phase',
+                            timeout=3.0)
+    assert harness.last_status()[1]['path_deviation'] == '0'
+    # halfway, a goal on the line (75 % of the way): phase again
+    middle = start + 0.5 * (max(m.end_time for m in motions.values()) - start)
+    assert harness.wait_for(lambda: node._now() > middle, timeout=10.0)
+    along = [0.75 * goal for goal in goals]
+    harness.send_and_wait(NAMES, along)
+    replanned = node.motions
+    assert all(not math.isinf(m.valid_from) for m in replanned.values())
+    ends = [m.end_time for m in replanned.values()]
+    assert max(ends) - min(ends) < 1e-9
+    assert harness.wait_for(lambda: harness.last_stamp_time() > max(ends) + 0.05,
+                            timeout=max(ends) - node._now() + 10.0)
+    rows = [row for row in _stream(harness, since=start) if row[0] <= max(ends)]
+    positions = np.array([row[1] for row in rows])
+    progress = positions[:, 0] / goals[0]  # from 0 (the start of every joint) along the line
+    np.testing.assert_allclose(positions, progress[:, None] * np.array(goals), rtol=0,
+                               atol=1e-9)
+    assert positions[-1] == pytest.approx(along, abs=TIGHT)
+    assert harness.last_status()[1]['last_synchronization'] == 'phase'
+    # off the line while moving: per joint ('time'), logged
+    harness.send_and_wait(NAMES, [0.0, 0.0, 0.0, 0.0])
+    middle = node._now() + 0.3
+    assert harness.wait_for(lambda: node._now() > middle, timeout=10.0)
+    harness.send_and_wait(NAMES, [0.3, 0.1, -0.2, 0.0])
+    assert harness.wait_for(lambda: harness.last_status()[1]['last_synchronization'] == 'time',
+                            timeout=3.0)
+
+
+def test_phase_refuses_a_shaper_of_too_many_impulses(rclpy_context):
+    node = generator(rclpy_context)
+    try:
+        result = node.set_parameters_atomically([Parameter('synchronization', value='phase'),
+                                                 Parameter('shaper', value='zvd')])
+        assert not result.successful and 'impulses' in result.reason, result.reason
+        assert node.config.synchronization == 'none'
+        result = node.set_parameters_atomically([Parameter('synchronization', value='phase'),
+                                                 Parameter('profile', value='auto')])
+        assert not result.successful and 'auto' in result.reason, result.reason
+    finally:
+        node.destroy_node()
 
 
 def test_planned_trajectory_waits_while_goals_wait(harness, monkeypatch):

@@ -94,6 +94,11 @@ class MotionPlanner:
         return cls(profile, limits, tuple(modes), shaper)
 
     @property
+    def shaper_impulses(self) -> int:
+        """Return the number of impulses of the shaper this planner applies (1: none)."""
+        return len(self._shaper.times)
+
+    @property
     def method(self) -> str:
         """'profile' or 'profile+shaper'."""
         return self.profile if self.shaper == 'none' else f'{self.profile}+{self.shaper}'

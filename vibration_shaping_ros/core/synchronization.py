@@ -38,6 +38,12 @@ from .shaped_motion import ShapedMotion
 SYNCHRONIZATIONS = ('none', 'time', 'phase')
 """Values of the generator's `synchronization` parameter."""
 
+MAX_PHASE_IMPULSES = 32
+"""Most impulses a phase motion's shaper may have. The shaper of a phase motion is the
+convolution of one shaper per mode of the goal's joints, so its impulses multiply (ZVD on five
+modes: 3^5 = 243), and the cost of sampling a motion grows with the square of its impulses
+(243 take seconds to prepare). Phase needs a shaper of few impulses (zv: 2^5 = 32)."""
+
 COLLINEAR_TOLERANCE = 1e-9
 """A goal is on a phase motion's line within this, relative to the joints' distance to go."""
 
@@ -49,6 +55,28 @@ def phase_modes(planners: Sequence[MotionPlanner]) -> Tuple[Mode, ...]:
     modes = {(mode.frequency_hz, mode.damping): mode
              for planner in planners for mode in planner.modes}
     return tuple(modes[key] for key in sorted(modes))
+
+
+def _lead_planner(planners: Sequence[MotionPlanner], limits: JointLimits) -> MotionPlanner:
+    """Return the lead's planner: the common method, every mode, `limits`; check its size."""
+    methods = {(planner.profile, planner.shaper) for planner in planners}
+    if len(methods) != 1:
+        raise ValueError(f'phase synchronisation needs one method for all joints, got '
+                         f'{sorted(methods)}')
+    base = planners[0]
+    lead = MotionPlanner(base.profile, limits, phase_modes(planners), base.shaper, base.vtol,
+                         base.periods)
+    if lead.shaper_impulses > MAX_PHASE_IMPULSES:
+        raise ValueError(f'shaper {base.shaper} for the {len(lead.modes)} modes of these '
+                         f'joints has {lead.shaper_impulses} impulses, more than phase '
+                         f'synchronisation allows ({MAX_PHASE_IMPULSES}): choose a shaper of '
+                         f'fewer impulses (zv), or synchronization time')
+    return lead
+
+
+def check_phase(planners: Sequence[MotionPlanner]) -> None:
+    """Raise ValueError if `planners`' joints cannot all move in one phase motion."""
+    _lead_planner(planners, planners[0].limits)
 
 
 def _lead_limits(limits: Sequence[JointLimits], ratios: Sequence[float], lead: int
@@ -89,7 +117,8 @@ def phase_planned(planners: Sequence[MotionPlanner], starts: Sequence[float],
     """
     Plan the joints from rest at `starts` to `goals` on one straight line (see the module).
 
-    All `planners` must share one profile and shaper. Joints that do not move rest. Raises
+    All `planners` must share one profile and shaper. A joint that does not move rests (its
+    own planner's motion to where it is, as without synchronisation). Raises
     ValueError for a goal outside a joint's bounds, RuntimeError if no motion fits.
     """
     starts = [float(x) for x in starts]
@@ -100,20 +129,14 @@ def phase_planned(planners: Sequence[MotionPlanner], starts: Sequence[float],
     deltas = [goal - start for start, goal in zip(starts, goals)]
     lead = int(np.argmax(np.abs(deltas)))
     if deltas[lead] == 0.0:
-        return [planner.hold(start, start_time) for planner, start in zip(planners, starts)]
+        return [planner.plan(start, start, start_time)
+                for planner, start in zip(planners, starts)]
     ratios = [delta / deltas[lead] for delta in deltas]
-    methods = {(planner.profile, planner.shaper) for planner in planners}
-    if len(methods) != 1:
-        raise ValueError(f'phase synchronisation needs one method for all joints, got '
-                         f'{sorted(methods)}')
     moving = [planner for planner, ratio in zip(planners, ratios) if ratio != 0.0]
-    base = planners[lead]
-    planner = MotionPlanner(base.profile,
-                            _lead_limits([p.limits for p in planners], ratios, lead),
-                            phase_modes(moving), base.shaper, base.vtol, base.periods)
+    planner = _lead_planner(moving, _lead_limits([p.limits for p in planners], ratios, lead))
     motion = planner.plan(starts[lead], goals[lead], start_time)
     return [_image(motion, (starts[lead], start), ratio, own.limits, goal)
-            if ratio != 0.0 else own.hold(start, start_time)
+            if ratio != 0.0 else own.plan(start, start, start_time)
             for own, start, goal, ratio in zip(planners, starts, goals, ratios)]
 
 

@@ -16,7 +16,7 @@ The joint description (the same for both nodes, usually in a ``/**`` YAML sectio
 
 The modes, limits and methods are checked by the core constructors (Mode, JointLimits,
 MotionPlanner), which raise ValueError with a message; this module checks what only a node has
-(rate_hz, profile and shaper names, initial_positions, synchronize_joints, the simulator's
+(rate_hz, profile and shaper names, initial_positions, synchronization, the simulator's
 timing and noise), names the parameter at fault (ParameterError) and wires the checks to ROS: at
 start-up (declare_* then *_from_node raise ParameterError) and on ``set_parameters``
 (ParameterGuard: the change is refused with the reason, or accepted and handed to the node as
@@ -40,6 +40,7 @@ from rclpy.parameter import Parameter
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import PROFILES
 from vibration_shaping_ros.core.shapers import SHAPER_NAMES
+from vibration_shaping_ros.core.synchronization import check_phase, SYNCHRONIZATIONS
 
 #: Per-joint parameter suffixes (``joints.<name>.<suffix>``).
 MODE_KEYS = ('frequencies_hz', 'damping_ratios')
@@ -54,7 +55,7 @@ DEFAULT_PROFILE = 'damped_jerk'
 DEFAULT_SHAPER = 'none'
 DEFAULT_AUTO_TOLERANCE = 1e-4
 DEFAULT_AUTO_UNCERTAINTY = 0.0
-DEFAULT_SYNCHRONIZE_JOINTS = False
+DEFAULT_SYNCHRONIZATION = 'none'
 
 _TYPE_NAMES = {
     Parameter.Type.DOUBLE: 'a double (write 1.0, not 1)',
@@ -93,7 +94,7 @@ class GeneratorConfig:
     shaper: str
     initial_positions: Tuple[float, ...]
     planners: Mapping[str, Any]  # joint name -> core MotionPlanner
-    synchronize_joints: bool = DEFAULT_SYNCHRONIZE_JOINTS
+    synchronization: str = DEFAULT_SYNCHRONIZATION
 
     @property
     def joint_names(self) -> Tuple[str, ...]:
@@ -111,7 +112,8 @@ class GeneratorConfig:
         """One line for logs and diagnostics."""
         planners = '; '.join(f'{name}: {planner.describe()}'
                              for name, planner in self.planners.items())
-        synchronized = ' synchronize_joints=true' if self.synchronize_joints else ''
+        synchronized = (f' synchronization={self.synchronization}'
+                        if self.synchronization != DEFAULT_SYNCHRONIZATION else '')
         return (f'profile={self.profile} shaper={self.shaper} rate_hz={self.rate_hz:g}'
                 f'{synchronized} [{planners}]')
 
@@ -208,11 +210,12 @@ def declare_generator_parameters(node: Node) -> List[str]:
         Parameter.Type.DOUBLE, 'Relative frequency uncertainty of the modes that profile auto '
         'is robust to (0.1: the plant is anywhere within +-10 % of the model)', '[0, 0.5)'),
         default=DEFAULT_AUTO_UNCERTAINTY)
-    _declare(node, 'synchronize_joints', Parameter.Type.BOOL, _descriptor(
-        Parameter.Type.BOOL, 'Make the joints of a goal that all start from rest arrive '
-        'together: the faster ones are slowed by time-scaling their reference (a joint '
-        'already moving is replanned on its own)', 'true or false'),
-        default=DEFAULT_SYNCHRONIZE_JOINTS)
+    _declare(node, 'synchronization', Parameter.Type.STRING, _descriptor(
+        Parameter.Type.STRING, 'How the joints of a goal move together: none (each as fast '
+        'as it can), time (those starting from rest arrive together), phase (on the straight '
+        "line in joint space, one filter chain holding every mode of the goal's joints)",
+        'one of ' + ', '.join(SYNCHRONIZATIONS) + '; phase not with profile auto'),
+        default=DEFAULT_SYNCHRONIZATION)
     _declare(node, 'initial_positions', Parameter.Type.DOUBLE_ARRAY, _descriptor(
         Parameter.Type.DOUBLE_ARRAY, 'Positions held at start-up, parallel to joint_names '
         '(default: zeros)', 'one per joint, inside the position bounds; read-only',
@@ -254,7 +257,7 @@ def generator_parameter_names(names: Sequence[str]) -> List[str]:
     """Return every parameter name of the trajectory generator."""
     return (['joint_names'] + joint_parameter_names(names)
             + ['rate_hz', 'profile', 'shaper', 'initial_positions', 'auto_tolerance',
-               'auto_uncertainty', 'synchronize_joints'])
+               'auto_uncertainty', 'synchronization'])
 
 
 def _check_joint_names(names: Sequence[str]) -> None:
@@ -377,17 +380,29 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
                 parameter = f'joints.{joint.name}'
             raise ParameterError(parameter, f'joint {joint.name!r} with profile {profile!r} '
                                             f'and shaper {shaper!r}: {text}') from None
-    synchronize = values.get('synchronize_joints')
-    synchronize = DEFAULT_SYNCHRONIZE_JOINTS if synchronize is None else synchronize
-    if not isinstance(synchronize, bool):
-        raise ParameterError('synchronize_joints', f'must be true or false, got {synchronize!r}')
+    synchronization = values.get('synchronization') or DEFAULT_SYNCHRONIZATION
+    if synchronization not in SYNCHRONIZATIONS:
+        raise ParameterError('synchronization', f'unknown synchronization {synchronization!r} '
+                                                f'(choose from {", ".join(SYNCHRONIZATIONS)})')
+    if synchronization == 'phase' and profile == 'auto':
+        raise ParameterError('synchronization', 'phase needs one method for every joint, and '
+                                                'profile auto chooses one per joint and goal: '
+                                                'choose a profile, or synchronization time')
+    if synchronization == 'phase':
+        try:
+            check_phase(list(planners.values()))
+        except ValueError as error:
+            raise ParameterError('synchronization', str(error)) from None
     return GeneratorConfig(joints=joints, rate_hz=rate_hz, profile=profile,
                            shaper=shaper, initial_positions=tuple(initial), planners=planners,
-                           synchronize_joints=synchronize)
+                           synchronization=synchronization)
 
 
 def generator_config_from_node(node: Node) -> GeneratorConfig:
     """Build the generator's configuration from a node's declared parameters."""
+    if 'synchronize_joints' in getattr(node, '_parameter_overrides', {}):
+        raise ParameterError('synchronize_joints', 'was replaced by synchronization (none, '
+                                                   'time or phase; true is time)')
     names = [str(name) for name in (_value(node, 'joint_names') or [])]
     return generator_config_from_values(parameter_values(node, generator_parameter_names(names)))
 

@@ -50,6 +50,8 @@ from vibration_shaping_ros.core.controller_points import controller_points
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.sampler import SampleTable
 from vibration_shaping_ros.core.shaped_motion import ShapedMotion, synchronized
+from vibration_shaping_ros.core.synchronization import (path_deviation, phase_planned,
+                                                        phase_replanned)
 from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory
 
 PARENT_CHECK_S = 0.5
@@ -74,7 +76,7 @@ class Setup:
     generation: int
     joint_names: Tuple[str, ...]
     planners: Mapping[str, object]  # joint -> core MotionPlanner or AutoPlanner
-    synchronize_joints: bool = False
+    synchronization: str = 'none'  # core/synchronization.SYNCHRONIZATIONS
 
 
 @dataclass(frozen=True)
@@ -172,7 +174,11 @@ class PlanReply:
 
     `motions` by joint; `failed`: joints whose replan the core refused (why), to be tried
     again; `rejected`: why the batch was refused (a plan from rest failed: nothing planned);
-    `error`: an internal error (traceback), nothing planned.
+    `error`: an internal error (traceback), nothing planned. `synchronization`: how the
+    batch's joints were planned together ('none', 'time' or 'phase'; `note` says why a phase
+    batch fell back to time); `path_deviation`: the largest distance (joint units) of the
+    joints planned from rest from the straight line between their starts and goals (None when
+    fewer than two joints moved from rest; 0.0 for phase, on the line by construction).
     """
 
     serial: int
@@ -181,6 +187,9 @@ class PlanReply:
     rejected: Optional[str] = None
     error: Optional[str] = None
     seconds: float = 0.0  # planning time in the planner process
+    synchronization: str = 'none'
+    note: str = ''
+    path_deviation: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -266,8 +275,12 @@ class PlanningService:
 
         A failed replan is reported in `failed` (the stream tries it again): in exact
         arithmetic the core always finds one, at the latest from rest, but far from t = 0 its
-        limit checks can fail by rounding. With synchronize_joints, the joints planned from
-        rest (excitations aside) are stretched to end together.
+        limit checks can fail by rounding. The goals of a batch are synchronised as the
+        Setup says (core/synchronization.py): 'time' stretches the joints planned from rest
+        to end together; 'phase' plans two or more goals as one motion on the straight line,
+        from rest, or from a moving phase motion when the goals lie on its line, and falls
+        back to 'time' otherwise (the reply's note says why). Excitations are never
+        synchronised.
         """
         began = time.perf_counter()
         try:
@@ -275,14 +288,43 @@ class PlanningService:
             if setup is None or setup.generation != request.generation:
                 raise RuntimeError(f'request of generation {request.generation}, setup '
                                    f'{None if setup is None else setup.generation}')
-            motions: Dict[str, ShapedMotion] = {}
-            fresh: List[str] = []  # planned from rest
-            together: List[str] = []  # of them, those synchronize_joints may stretch
-            failed: Dict[str, str] = {}
             for item in request.items:
                 if item.kind not in ('goal', 'excitation'):
                     raise ValueError(f'unknown work item kind {item.kind!r}')
-                base = self._motion(item.base)
+            bases = {item.joint: self._motion(item.base) for item in request.items}
+            goals = [item for item in request.items if item.kind == 'goal']
+            synchronization, note = setup.synchronization, ''
+            motions: Dict[str, ShapedMotion] = {}
+            if synchronization == 'phase' and len(goals) > 1:
+                names = [item.joint for item in goals]
+                targets = [item.goal for item in goals]
+                if all(request.now >= bases[name].end_time for name in names):
+                    try:
+                        motions.update(zip(names, phase_planned(
+                            [setup.planners[name] for name in names],
+                            [bases[name].goal for name in names], targets, request.now)))
+                    except (ValueError, RuntimeError) as error:
+                        return PlanReply(request.serial,
+                                         rejected=f'{", ".join(names)}: cannot plan to '
+                                                  f'{", ".join(f"{g:.6g}" for g in targets)} '
+                                                  f'in phase: {error}',
+                                         seconds=time.perf_counter() - began)
+                else:
+                    replanned, why = phase_replanned([bases[name] for name in names],
+                                                     request.replan_at, targets)
+                    if replanned is None:
+                        synchronization, note = 'time', f'phase not kept ({why}): time'
+                    else:
+                        motions.update(zip(names, replanned))
+            elif synchronization == 'phase':
+                synchronization = 'none'  # one joint: nothing to synchronise
+            fresh: List[str] = [name for name in motions if request.now >= bases[name].end_time]
+            together: List[str] = []  # planned from rest, goals (not excitations)
+            failed: Dict[str, str] = {}
+            for item in request.items:
+                if item.joint in motions:
+                    continue
+                base = bases[item.joint]
                 if request.now >= base.end_time:
                     planner = setup.planners[item.joint]
                     if item.kind == 'excitation':
@@ -302,16 +344,24 @@ class PlanningService:
                     motions[item.joint] = base.replanned(request.replan_at, item.goal)
                 except (ValueError, RuntimeError) as error:
                     failed[item.joint] = str(error)
-            if setup.synchronize_joints and len(together) > 1:
+            if synchronization == 'time' and len(together) > 1:
                 motions.update(zip(together,
                                    synchronized([motions[name] for name in together])))
+            deviation = None
+            if synchronization == 'phase' and fresh:
+                deviation = 0.0
+            elif len(together) > 1:
+                deviation = path_deviation([motions[name] for name in together],
+                                           [bases[name].goal for name in together],
+                                           [motions[name].goal for name in together])
             planned = {name: PlannedMotion.of(motion, name in fresh)
                        for name, motion in motions.items()}
         except Exception:  # a bug must not end the planner: the stream reports it
             return PlanReply(request.serial, error=traceback.format_exc(),
                              seconds=time.perf_counter() - began)
-        return PlanReply(request.serial, planned, failed,
-                         seconds=time.perf_counter() - began)
+        return PlanReply(request.serial, planned, failed, seconds=time.perf_counter() - began,
+                         synchronization=synchronization, note=note,
+                         path_deviation=deviation)
 
     def build(self, request: BuildRequest) -> BuildReply:
         """

@@ -26,11 +26,11 @@ exchange small pickled messages over a socket pair, so planning never waits for 
 nor the stream for planning.
 
 Each joint has its own core ShapedMotion. A goal for a joint at rest is planned with the
-current parameters and starts when its plan is ready (with synchronize_joints, the joints of
-a batch planned from rest are stretched to end together); a goal for a moving joint replans that
-motion (same filter chain, so the stream stays continuous and the cancelled modes stay
-cancelled) from the instant the new plan takes over; new parameters therefore apply to a
-joint's next goal from rest.
+current parameters and starts when its plan is ready (the `synchronization` parameter says
+how the joints of a batch move together: core/synchronization.py); a goal for a moving joint
+replans that motion (same filter chain, so the stream stays continuous and the cancelled
+modes stay cancelled) from the instant the new plan takes over; new parameters therefore
+apply to a joint's next goal from rest.
 
 Excitation goals (~/excitation_goal) excite the modes as much as the limits allow, to measure
 them: each joint of the goal is planned (in the planner process, as any goal) with a plain
@@ -231,6 +231,8 @@ class TrajectoryGenerator(Node):
         self._planned_due = False  # a plan is not yet in ~/planned_trajectory
         self._planned_wanted: Optional[float] = None  # monotonic instant a plan became wanted
         self._build_in_flight = False
+        self._last_synchronization = ''  # how the last batch was synchronised
+        self._path_deviation: Optional[float] = None  # of the last batch from rest (2+ joints)
         # the last ~/planned_trajectory published: its points, interpolation degree and bound
         self._planned_points: Tuple[int, int, Tuple[float, ...]] = (0, 0, ())
 
@@ -306,7 +308,7 @@ class TrajectoryGenerator(Node):
     def _setup(self) -> Setup:
         config = self._config
         return Setup(self._generation, self._names, dict(config.planners),
-                     config.synchronize_joints)
+                     config.synchronization)
 
     # ---- parameters -------------------------------------------------------------------------
 
@@ -544,6 +546,11 @@ class TrajectoryGenerator(Node):
                     schedule.pop()
                 schedule.append(motion)
         self._goals_accepted += len(planned)
+        self._last_synchronization = reply.synchronization
+        if reply.path_deviation is not None:
+            self._path_deviation = reply.path_deviation
+        if reply.note:
+            logs.append(('replan', f'{", ".join(motions)}: {reply.note}'))
         self._last_rejection = None
         self._last_goal_time = ready  # the instant the new motions are in place
         self._planned_end = max(schedule[-1].end_time for schedule in self._ordered)
@@ -640,6 +647,7 @@ class TrajectoryGenerator(Node):
             lookahead = self._lookahead
             planning, round_trip = self._planning_s, self._round_trip_s
             points, degree, relative_error = self._planned_points
+            synchronization, deviation = self._last_synchronization, self._path_deviation
         state = planner.state
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: motion'
@@ -658,6 +666,9 @@ class TrajectoryGenerator(Node):
             ('moving_joints', ', '.join(moving)),
             ('profile', config.profile),
             ('shaper', config.shaper),
+            ('synchronization', config.synchronization),
+            ('last_synchronization', synchronization),
+            ('path_deviation', '' if deviation is None else f'{deviation:.3g}'),
             ('rate_hz', f'{config.rate_hz:g}'),
             ('planned_duration_s', f'{planned_duration:.6f}'),
             ('remaining_s', f'{max(0.0, planned_end - now):.6f}'),
