@@ -12,7 +12,7 @@ from vibration_shaping_ros.tools import jtc_points
 def test_the_measure_sees_the_uniform_grid_break_the_jerk_limit():
     """On one joint's jerk_limited move the uniform grid's quintics overshoot; the points don't."""
     arm = jtc_points.load_arm(str(CONFIG))
-    schedules = jtc_points.schedules_of(arm, 'jerk_limited+none', False, False)
+    schedules = jtc_points.schedules_of(arm, 'jerk_limited+none', 'none', False)
     limits = np.array([[j[1].max_velocity, j[1].max_acceleration, j[1].max_jerk]
                        for j in arm]).T
     before = jtc_points.executed(*jtc_points.uniform_points(schedules, 0.0), schedules, limits)
@@ -26,7 +26,8 @@ def test_the_measure_sees_the_uniform_grid_break_the_jerk_limit():
 def test_the_command_reports_every_case(capsys):
     assert cli.main(['jtc-points', '--params', str(CONFIG), '--json']) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert len(rows) == 4 * len(jtc_points.METHODS)
+    assert len(rows) == 4 * len(jtc_points.METHODS) + 2 * len(jtc_points.PHASE_METHODS)
+    assert sum(' phase' in row['case'] for row in rows) == 2 * len(jtc_points.PHASE_METHODS)
     for row in rows:
         assert row['after']['points'] < row['before']['points']
         assert row['after']['position_error'] < 1e-7

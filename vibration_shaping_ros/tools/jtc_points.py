@@ -10,7 +10,7 @@ motion of the example arm as points:
 - after: core.controller_points (a point at every instant where a derivative jumps, between
   them only as many as the Hermite error bound asks for).
 
-For each case (method, goals of the arm's joints, synchronised or not, replanned or not) it
+For each case (method, goals of the arm's joints, synchronisation, replanned or not) it
 prints: the number of points, the time to build them (median of REPEATS, the core only, no
 message), the largest position error of the interpolation against the motion (relative to
 each joint's range of motion, at SAMPLES instants per segment) and the largest |v|, |a|, |j|
@@ -40,11 +40,14 @@ from ..core.limits import JointLimits, Mode
 from ..core.methods import MotionPlanner
 from ..core.reference import derivatives_at
 from ..core.shaped_motion import evaluate_schedule, ShapedMotion, synchronized
+from ..core.synchronization import phase_planned, SYNCHRONIZATIONS
 
 RATE_HZ = 500.0
 """Rate of the uniform points (the example arm's rate_hz)."""
 
 METHODS = ('damped_jerk+zv', 'ruckig+zvd', 'jerk_limited+none', 'quintic+ei', 'auto')
+PHASE_METHODS = ('damped_jerk+zv', 'jerk_limited+none')
+"""Those of METHODS that phase synchronisation takes on the arm (few enough impulses)."""
 GOALS = (0.9, -0.4, -0.5, 0.6)
 """Goals of the arm's joints (rad), all from rest at 0."""
 
@@ -79,15 +82,18 @@ def load_arm(path: Optional[str] = None) -> Arm:
     return arm
 
 
-def schedules_of(arm: Arm, method: str, together: bool, replan: bool
+def schedules_of(arm: Arm, method: str, synchronization: str, replan: bool
                  ) -> List[List[ShapedMotion]]:
-    """Plan the arm's case: GOALS from rest at 0, synchronised or not, replanned or not."""
+    """Plan the arm's case: GOALS from rest at 0, synchronised so, replanned or not."""
     if method == 'auto':
         planners = [AutoPlanner(limits, modes) for _, limits, modes in arm]
     else:
         planners = [MotionPlanner.from_method(method, limits, modes) for _, limits, modes in arm]
-    motions = [planner.plan(0.0, goal, 0.0) for planner, goal in zip(planners, GOALS)]
-    if together:
+    if synchronization == 'phase':
+        motions = phase_planned(planners, [0.0] * len(arm), GOALS, 0.0)
+    else:
+        motions = [planner.plan(0.0, goal, 0.0) for planner, goal in zip(planners, GOALS)]
+    if synchronization == 'time':
         motions = synchronized(motions)
     schedules = [[motion] for motion in motions]
     if replan:
@@ -162,9 +168,11 @@ def run(arm: Arm) -> List[Dict[str, object]]:
                        for joint in arm]).T
     rows = []
     for method in METHODS:
-        for together in (False, True):
+        for synchronization in SYNCHRONIZATIONS:
+            if synchronization == 'phase' and method not in PHASE_METHODS:
+                continue
             for replan in (False, True):
-                schedules = schedules_of(arm, method, together, replan)
+                schedules = schedules_of(arm, method, synchronization, replan)
                 start = REPLAN[0] if replan else 0.0
                 before = executed(*uniform_points(schedules, start), schedules, limits)
                 before['build_s'] = _median_time(lambda: uniform_points(schedules, start))
@@ -173,7 +181,8 @@ def run(arm: Arm) -> List[Dict[str, object]]:
                 states = np.stack([points.positions, points.velocities, points.accelerations])
                 after = executed(points.times, states, schedules, limits)
                 after['build_s'] = _median_time(lambda: controller_points(schedules, start))
-                name = method + (' sync' if together else '') + (' replan' if replan else '')
+                name = (method + ('' if synchronization == 'none' else f' {synchronization}')
+                        + (' replan' if replan else ''))
                 rows.append({'case': name, 'before': before, 'after': after})
     return rows
 
