@@ -127,23 +127,26 @@ def test_synchronized_batch_from_rest_ends_together():
         assert same_motion(reply.motions[name].motion, motion)
 
 
-def test_path_deviation_of_batches_from_rest():
-    """Reported for 'none' and 'time' (the core's measure), zero for 'phase'."""
+def test_path_deviation_of_the_built_trajectory():
+    """Its distance from the straight line: the core's measure of the motions ('phase': ~0)."""
     goals = {'a': 1.0, 'b': -0.4, 'c': 0.3}
     deviations = {}
     for synchronization in SYNCHRONIZATIONS:
         worker, plans = service(synchronization, 'ruckig+zv')
         reply = worker.handle(request(1, holds(plans), goals, now=0.0))
         assert reply.synchronization == synchronization and reply.note == ''
+        built = worker.handle(BuildRequest(2, 0, 0.0, {n: (reply.motions[n].ref,)
+                                                       for n in NAMES}))
         motions = [reply.motions[name].motion for name in NAMES]
         expected = path_deviation(motions, [0.1] * 3, [goals[name] for name in NAMES])
-        deviations[synchronization] = reply.path_deviation
-        assert reply.path_deviation == pytest.approx(expected, abs=1e-12)
-    assert deviations['none'] > deviations['time'] > 1e-3 and deviations['phase'] == 0.0
-    # one joint: nothing to synchronise, no deviation
+        deviations[synchronization] = built.path_deviation
+        # (the interpolation is the motion to ~1e-10; the instants sampled differ)
+        assert built.path_deviation == pytest.approx(expected, rel=1e-3, abs=1e-9)
+    assert deviations['none'] > deviations['time'] > 1e-3 > 1e-9 > deviations['phase']
+    # one joint: nothing to synchronise
     worker, plans = service('phase', 'ruckig+zv')
     reply = worker.handle(request(1, holds(plans), {'a': 0.5}, now=0.0))
-    assert reply.synchronization == 'none' and reply.path_deviation is None
+    assert reply.synchronization == 'none'
 
 
 def test_phase_batches_are_the_cores_and_fall_back_to_time_off_the_line():

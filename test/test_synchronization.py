@@ -93,6 +93,22 @@ def test_each_joint_cancels_the_modes_of_every_joint(method):
             assert residual_amplitude(axis, motion) <= 1e-9 * reference
 
 
+@pytest.mark.parametrize('method', ['damped_jerk+zv', 'ruckig+zv'])
+def test_the_images_sample_like_their_own_evaluation(method):
+    """Each image's sampler (the lead's Taylor data, mapped) = its exact evaluation."""
+    motions = phase_planned(planners(method), STARTS, GOALS, 0.5)
+    replanned, _ = phase_replanned(motions, 0.9, [s + 0.6 * (g - s)
+                                                  for s, g in zip(STARTS, GOALS)])
+    for motion in motions + replanned:
+        times = np.linspace(0.4, motion.end_time + 0.1, 1501)
+        expected = motion.evaluate(times)
+        sampled = np.array([motion.sampler.state(t) for t in times]).T
+        peaks = np.max(np.abs(expected), axis=1, keepdims=True)
+        np.testing.assert_allclose(sampled / peaks, expected / peaks, rtol=0, atol=1e-12)
+        table = motion.sampler.table()
+        np.testing.assert_array_equal([table.state(t) for t in times[::50]], sampled.T[::50])
+
+
 def test_none_and_time_leave_the_line_and_phase_does_not():
     none = [p.plan(s, g) for p, s, g in zip(planners('ruckig+zv'), STARTS, GOALS)]
     time_ = synchronized(none)

@@ -60,6 +60,10 @@ class SampledMotion(Protocol):
     def event_times(self) -> np.ndarray:
         """Return the instants where a derivative may jump, sorted."""
 
+    @property
+    def sampler(self) -> 'MotionSampler':
+        """Return the motion's own sampler (kept by the motion)."""
+
 
 def phi_3_to_6(x: float) -> Tuple[float, float, float, float]:
     """Return phi_3(x) .. phi_6(x) for |x| <= 1 (series + the exact recurrence)."""
@@ -147,10 +151,11 @@ class MotionSampler(SampleTable):
     `table()` computes all of them at once. It agrees with ShapedMotion.evaluate to rounding.
     """
 
-    __slots__ = ('_motion',)
+    __slots__ = ('_motion', '_source')
 
     def __init__(self, motion: SampledMotion, starts: List[float], centers: List[float],
-                 rows: Optional[List[Optional[Row]]] = None) -> None:
+                 rows: Optional[List[Optional[Row]]] = None,
+                 source: Optional[Tuple[SampledMotion, float, float]] = None) -> None:
         super().__init__(starts, centers, rows if rows is not None else [None] * len(centers),
                          float(motion.smoothing.decay) if motion.smoothing else 0.0,
                          float(motion.end_time), (float(motion.start_position), 0.0, 0.0, 0.0),
@@ -159,6 +164,9 @@ class MotionSampler(SampleTable):
         # one back would make every motion a reference cycle, freed only by the cyclic GC.
         # The rows are shared with delayed copies (a shift leaves them alone).
         self._motion = weakref.ref(motion)
+        # (lead, ratio, offset): this motion is offset + ratio x lead (image), whose sampler
+        # has the same intervals; held strongly (the lead refers to nothing of this motion)
+        self._source = source
 
     @classmethod
     def of(cls, motion: SampledMotion) -> 'MotionSampler':
@@ -178,8 +186,31 @@ class MotionSampler(SampleTable):
         return MotionSampler(motion, [start + delay for start in self._starts],
                              [center + delay for center in self._centers], self._rows)
 
+    def image(self, motion: SampledMotion, lead: SampledMotion, ratio: float,
+              offset: float) -> 'MotionSampler':
+        """
+        Return the sampler of `motion` = offset + ratio x `lead`, this sampler's motion.
+
+        The two motions share their event times and filter chain (an affine image of the
+        reference under the same chain): the image's Taylor data are the lead's, mapped (the
+        lead's computed once, for both), instead of an evaluation of its own.
+        """
+        return MotionSampler(motion, list(self._starts), list(self._centers),
+                             source=(lead, float(ratio), float(offset)))
+
     def _taylor(self, indices: List[int]) -> None:
         """Compute and keep the Taylor data of the intervals `indices` (one evaluation)."""
+        if self._source is not None:
+            lead, ratio, offset = self._source
+            rows = lead.sampler._rows
+            missing = [index for index in indices if rows[index] is None]
+            if missing:
+                lead.sampler._taylor(missing)
+            for index in indices:
+                row = [ratio * value for value in rows[index]]
+                row[0] += offset
+                self._rows[index] = tuple(row)
+            return
         motion = self._motion()
         if motion is None:
             raise RuntimeError('the motion of this sampler no longer exists')

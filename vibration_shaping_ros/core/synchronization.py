@@ -109,7 +109,11 @@ def _image(lead: ShapedMotion, anchor: Tuple[float, float], ratio: float, limits
                       max_jerk=planner.max_jerk * scale)
     if math.isinf(lead.limits.max_jerk):
         limits = replace(limits, max_jerk=math.inf)
-    return replace(lead, reference=image, planner=planner, limits=limits)
+    motion = replace(lead, reference=image, planner=planner, limits=limits)
+    # its sampler maps the lead's Taylor data (the same intervals) instead of evaluating
+    motion.__dict__['sampler'] = lead.sampler.image(motion, lead, ratio,
+                                                    anchor[1] - ratio * anchor[0])
+    return motion
 
 
 def phase_planned(planners: Sequence[MotionPlanner], starts: Sequence[float],
@@ -195,6 +199,24 @@ def phase_replanned(motions: Sequence[ShapedMotion], time: float, goals: Sequenc
     return replanned, ''
 
 
+def distance_from_line(positions: np.ndarray, start: np.ndarray, goal: np.ndarray) -> float:
+    """
+    Return the largest distance (joint units, Euclidean) of `positions` from a segment.
+
+    `positions` (n, joints) are points of a joint-space path; the segment goes from `start`
+    to `goal` (joints,).
+    """
+    positions = np.asarray(positions, dtype=float)
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    direction = goal - start
+    length = float(direction @ direction)
+    if length == 0.0:
+        return float(np.max(np.linalg.norm(positions - start, axis=1), initial=0.0))
+    s = np.clip((positions - start) @ direction / length, 0.0, 1.0)
+    nearest = start + s[:, None] * direction
+    return float(np.max(np.linalg.norm(positions - nearest, axis=1), initial=0.0))
+
+
 def path_deviation(motions: Sequence[ShapedMotion], starts: Sequence[float],
                    goals: Sequence[float], samples: int = 2001) -> float:
     """
@@ -204,18 +226,10 @@ def path_deviation(motions: Sequence[ShapedMotion], starts: Sequence[float],
     joints' positions q(t) to it is taken at `samples` instants over the whole motion (the
     motions' events included) and maximised.
     """
-    starts = np.asarray(starts, dtype=float)
-    goals = np.asarray(goals, dtype=float)
     first = min(motion.start_time for motion in motions)
     last = max(motion.end_time for motion in motions)
     times = np.union1d(np.linspace(first, last, samples),
                        np.concatenate([m.event_times() for m in motions]))
     times = times[(times >= first) & (times <= last)]
     q = np.array([motion.evaluate(times, 1)[0] for motion in motions]).T  # (n, joints)
-    direction = goals - starts
-    length = float(direction @ direction)
-    if length == 0.0:
-        return float(np.max(np.linalg.norm(q - starts, axis=1)))
-    s = np.clip((q - starts) @ direction / length, 0.0, 1.0)
-    nearest = starts + s[:, None] * direction
-    return float(np.max(np.linalg.norm(q - nearest, axis=1)))
+    return distance_from_line(q, starts, goals)

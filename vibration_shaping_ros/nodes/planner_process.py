@@ -46,11 +46,14 @@ import time
 import traceback
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
+import numpy as np
+
 from vibration_shaping_ros.core.controller_points import controller_points
+from vibration_shaping_ros.core.hermite import interpolate
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.sampler import SampleTable
 from vibration_shaping_ros.core.shaped_motion import ShapedMotion, synchronized
-from vibration_shaping_ros.core.synchronization import (path_deviation, phase_planned,
+from vibration_shaping_ros.core.synchronization import (distance_from_line, phase_planned,
                                                         phase_replanned)
 from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory
 
@@ -63,6 +66,7 @@ RESTART_PAUSE_MAX_S = 8.0
 STOP_TIMEOUT_S = 3.0  # the child has this long to exit once its socket is closed
 START_TIMEOUT_S = 60.0  # how long a Setup may take (imports after a start, auto's designs)
 DECODED_CACHE = 256  # decoded motions kept by the planner process
+PATH_SAMPLES = 2001  # instants of a built trajectory its path deviation is measured at
 
 
 # ---------------------------------------------------------------------------------------------
@@ -176,9 +180,7 @@ class PlanReply:
     again; `rejected`: why the batch was refused (a plan from rest failed: nothing planned);
     `error`: an internal error (traceback), nothing planned. `synchronization`: how the
     batch's joints were planned together ('none', 'time' or 'phase'; `note` says why a phase
-    batch fell back to time); `path_deviation`: the largest distance (joint units) of the
-    joints planned from rest from the straight line between their starts and goals (None when
-    fewer than two joints moved from rest; 0.0 for phase, on the line by construction).
+    batch fell back to time).
     """
 
     serial: int
@@ -189,7 +191,6 @@ class PlanReply:
     seconds: float = 0.0  # planning time in the planner process
     synchronization: str = 'none'
     note: str = ''
-    path_deviation: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -210,7 +211,9 @@ class BuildReply:
     `points` is its number of points, `degree` the controller's interpolation of them (5
     quintic, 3 cubic), `relative_error` the bound on how far that interpolation may be from
     the motion (position relative to the range of motion, velocity, acceleration and jerk to
-    their limits; largest over the joints).
+    their limits; largest over the joints), `path_deviation` the largest joint-space distance
+    (joint units) of that interpolation from the straight line between the first and the last
+    point (PATH_SAMPLES instants and the points).
     """
 
     serial: int
@@ -220,6 +223,7 @@ class BuildReply:
     points: int = 0
     degree: int = 0
     relative_error: Tuple[float, ...] = ()
+    path_deviation: float = 0.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -347,21 +351,13 @@ class PlanningService:
             if synchronization == 'time' and len(together) > 1:
                 motions.update(zip(together,
                                    synchronized([motions[name] for name in together])))
-            deviation = None
-            if synchronization == 'phase' and fresh:
-                deviation = 0.0
-            elif len(together) > 1:
-                deviation = path_deviation([motions[name] for name in together],
-                                           [bases[name].goal for name in together],
-                                           [motions[name].goal for name in together])
             planned = {name: PlannedMotion.of(motion, name in fresh)
                        for name, motion in motions.items()}
         except Exception:  # a bug must not end the planner: the stream reports it
             return PlanReply(request.serial, error=traceback.format_exc(),
                              seconds=time.perf_counter() - began)
         return PlanReply(request.serial, planned, failed, seconds=time.perf_counter() - began,
-                         synchronization=synchronization, note=note,
-                         path_deviation=deviation)
+                         synchronization=synchronization, note=note)
 
     def build(self, request: BuildRequest) -> BuildReply:
         """
@@ -380,12 +376,18 @@ class PlanningService:
             data = encode_joint_trajectory(request.stamp_ns, setup.joint_names,
                                            points.offsets_ns, points.positions,
                                            points.velocities, points.accelerations)
+            instants = np.union1d(points.times, np.linspace(points.times[0], points.times[-1],
+                                                            PATH_SAMPLES))
+            path = interpolate(points.times, points.positions, points.velocities,
+                               points.accelerations, instants, orders=1)[0]
+            deviation = distance_from_line(path, points.positions[0], points.positions[-1])
         except Exception:
             return BuildReply(request.serial, error=traceback.format_exc(),
                               seconds=time.perf_counter() - began)
         return BuildReply(request.serial, data, seconds=time.perf_counter() - began,
                           points=len(points.offsets_ns), degree=points.degree,
-                          relative_error=tuple(points.relative_error_bound().tolist()))
+                          relative_error=tuple(points.relative_error_bound().tolist()),
+                          path_deviation=deviation)
 
 
 def serve(connection: Connection, service: Optional[PlanningService] = None) -> None:

@@ -232,9 +232,9 @@ class TrajectoryGenerator(Node):
         self._planned_wanted: Optional[float] = None  # monotonic instant a plan became wanted
         self._build_in_flight = False
         self._last_synchronization = ''  # how the last batch was synchronised
-        self._path_deviation: Optional[float] = None  # of the last batch from rest (2+ joints)
         # the last ~/planned_trajectory published: its points, interpolation degree and bound
-        self._planned_points: Tuple[int, int, Tuple[float, ...]] = (0, 0, ())
+        # and its path's largest distance from the straight line between its ends
+        self._planned_points: Tuple[int, int, Tuple[float, ...], float] = (0, 0, (), 0.0)
 
         self._encoder = SetpointEncoder(self._names)
         self._setpoint_pub = self.create_publisher(JointTrajectory, 'joint_trajectory', 10)
@@ -547,8 +547,6 @@ class TrajectoryGenerator(Node):
                 schedule.append(motion)
         self._goals_accepted += len(planned)
         self._last_synchronization = reply.synchronization
-        if reply.path_deviation is not None:
-            self._path_deviation = reply.path_deviation
         if reply.note:
             logs.append(('replan', f'{", ".join(motions)}: {reply.note}'))
         self._last_rejection = None
@@ -579,7 +577,8 @@ class TrajectoryGenerator(Node):
             if publish:
                 self._planned_wanted = None if not self._planned_due else monotonic()
             if publish:
-                self._planned_points = (reply.points, reply.degree, reply.relative_error)
+                self._planned_points = (reply.points, reply.degree, reply.relative_error,
+                                        reply.path_deviation)
                 self._diagnostics_due = True
         if reply.error is not None:
             self.get_logger().error(f'building ~/planned_trajectory failed:\n{reply.error}')
@@ -646,8 +645,8 @@ class TrajectoryGenerator(Node):
             planned_duration, planned_end = self._planned_duration, self._planned_end
             lookahead = self._lookahead
             planning, round_trip = self._planning_s, self._round_trip_s
-            points, degree, relative_error = self._planned_points
-            synchronization, deviation = self._last_synchronization, self._path_deviation
+            points, degree, relative_error, deviation = self._planned_points
+            synchronization = self._last_synchronization
         state = planner.state
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: motion'
@@ -668,7 +667,7 @@ class TrajectoryGenerator(Node):
             ('shaper', config.shaper),
             ('synchronization', config.synchronization),
             ('last_synchronization', synchronization),
-            ('path_deviation', '' if deviation is None else f'{deviation:.3g}'),
+            ('path_deviation', f'{deviation:.3g}'),
             ('rate_hz', f'{config.rate_hz:g}'),
             ('planned_duration_s', f'{planned_duration:.6f}'),
             ('remaining_s', f'{max(0.0, planned_end - now):.6f}'),
