@@ -33,7 +33,8 @@ import pytest
 
 from vibration_shaping_ros.core.auto import AutoPlanner
 from vibration_shaping_ros.core.controller_points import (controller_points, ControllerPoints,
-                                                          MERGE, MIN_RANGE, schedule_events)
+                                                          MERGE, MIN_RANGE, RESOLUTION,
+                                                          schedule_events)
 from vibration_shaping_ros.core.hermite import CUBIC, interpolant, interpolate, PEANO, QUINTIC
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner, PROFILES
@@ -87,6 +88,12 @@ def check_points(schedules, start, points: ControllerPoints, exact_bound=True, s
     assert start + received[-1].time_ns * 1e-9 >= end - 1e-12
     for j, schedule in enumerate(schedules):
         assert points.positions[-1, j] == schedule[-1].goal
+        # from its end on (its end's point included), exactly at rest at its goal
+        rest = points.times >= schedule[-1].end_time - RESOLUTION
+        assert np.all(points.positions[rest, j] == schedule[-1].goal), NAMES[j]
+        assert np.all(points.velocities[rest, j] == 0.0), NAMES[j]
+        if points.accelerations is not None:
+            assert np.all(points.accelerations[rest, j] == 0.0), NAMES[j]
     assert np.all(points.velocities[-1] == 0.0)
     # each joint over its own motion (ranges of MIN_RANGE at least: a move of 1e-15 rad is
     # exact to a few ulp, not to 1e-7 of itself)

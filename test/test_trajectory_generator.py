@@ -495,7 +495,7 @@ def test_parameter_change_waits_for_the_next_goal_from_rest(harness):
 
 def test_excitation_goal_is_unshaped_once_and_only_from_rest(harness):
     node = harness.node
-    synchronized = node.set_parameters([Parameter('synchronize_joints', value=True)])[0]
+    synchronized = node.set_parameters([Parameter('synchronization', value='time')])[0]
     assert synchronized.successful, synchronized.reason
     start = node._now()
     harness.send_and_wait(['shoulder_lift', 'elbow'], [0.8, -0.6], excitation=True)

@@ -27,7 +27,8 @@ reproduces any polynomial of degree <= 5 exactly, a cubic any of degree <= 3. So
   polynomial correction that takes d back to zero over the joint's whole interval between its
   events (so the jerk it adds is ~9 d_a / that interval, not / one segment), on the side where
   the limits have the more room for it, shortened where it would move the position by more
-  than CORRECTION_ERROR of the range of motion.
+  than CORRECTION_ERROR of the range of motion. At a joint's end the correction is always on
+  the side before it: from its end on a joint rests exactly at its goal in every point.
 
 What the controller's interpolation of the points (in exact arithmetic) then differs from the
 motion by is bounded by `error_bound`: interpolation error plus corrections, per joint.
@@ -210,6 +211,8 @@ class _Joint:
         before = self._cost(-mismatch, np.insert(widths, 0, np.inf), left[1:4])
         use_left = after <= before
         use_left[0] = use_left[-1] = False  # the message's first point, the final rest
+        # from the joint's end on it rests exactly (the correction goes before its end)
+        use_left[self.last >= self.schedule[-1].end_time] = False
         self.state = np.where(use_left, left[:3], right[:3])
         self.start_fix = np.where(use_left, mismatch, 0.0)[:, :-1]  # at each interval start
         self.end_fix = np.where(use_left, 0.0, -mismatch)[:, 1:]  # ... and end

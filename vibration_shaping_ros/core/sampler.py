@@ -62,7 +62,7 @@ class SampledMotion(Protocol):
 
     @property
     def sampler(self) -> 'MotionSampler':
-        """Return the motion's own sampler (kept by the motion)."""
+        """Return the sampler the motion keeps."""
 
 
 def phi_3_to_6(x: float) -> Tuple[float, float, float, float]:
