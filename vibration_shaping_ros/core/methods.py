@@ -42,6 +42,11 @@ UNBOUNDED_JERK_PROFILES = ('cubic', 'trapezoid')
 """Profiles whose acceleration jumps: the jerk limit cannot hold."""
 
 
+def shaped_modes(profile: str, modes: Sequence[Mode]) -> Tuple[Mode, ...]:
+    """Return the modes a profile's shaper cancels: all, or all but the first when smoothed."""
+    return tuple(modes[1:] if profile in SMOOTHED_PROFILES else modes)
+
+
 def parse_method(text: str) -> Tuple[str, str]:
     """'damped_jerk+zv' -> ('damped_jerk', 'zv'); 'ruckig' -> ('ruckig', 'none')."""
     profile, plus, shaper = str(text).strip().partition('+')
@@ -82,9 +87,8 @@ class MotionPlanner:
         if self.periods is not None and not (isinstance(self.periods, int)
                                              and self.periods >= 1):
             raise ValueError(f'periods must be a whole number >= 1, got {self.periods!r}')
-        shaped_modes = self.modes[1:] if self.profile in SMOOTHED_PROFILES else self.modes
-        object.__setattr__(self, '_shaper', shaper_for_modes(self.shaper, shaped_modes,
-                                                             self.vtol))
+        object.__setattr__(self, '_shaper', shaper_for_modes(
+            self.shaper, shaped_modes(self.profile, self.modes), self.vtol))
 
     @classmethod
     def from_method(cls, method: str, limits: JointLimits,
@@ -110,7 +114,7 @@ class MotionPlanner:
     def hold(self, position: float, time: float) -> ShapedMotion:
         """Return a motion resting at `position` from `time` on."""
         return ShapedMotion(PiecewiseReference.at_rest(position, time),
-                            self._reference_planner(self.limits.max_acceleration), self.limits,
+                            self.reference_planner(), self.limits,
                             start_time=time)
 
     def plan(self, start: float, goal: float, start_time: float = 0.0) -> ShapedMotion:
@@ -123,6 +127,17 @@ class MotionPlanner:
         return self._motion(self._reference_planner(self.limits.max_acceleration), None,
                             start, goal, start_time)
 
+    @property
+    def output_limits(self) -> JointLimits:
+        """Return the limits of its motions (no jerk limit for UNBOUNDED_JERK_PROFILES)."""
+        if self.profile in UNBOUNDED_JERK_PROFILES:
+            return replace(self.limits, max_jerk=math.inf)
+        return self.limits
+
+    def reference_planner(self) -> ReferencePlanner:
+        """Return the planner of this method's references at full acceleration (replans)."""
+        return self._reference_planner(self.limits.max_acceleration)
+
     def _reference_planner(self, acceleration: float) -> ReferencePlanner:
         limits = self.limits
         if self.profile in ('cubic', 'quintic'):
@@ -134,10 +149,7 @@ class MotionPlanner:
     def _motion(self, planner: ReferencePlanner, smoothing: Optional[SmoothingFilter],
                 start: float, goal: float, start_time: float) -> ShapedMotion:
         reference = planner.plan((start, 0.0, 0.0), goal, start_time)
-        limits = self.limits
-        if self.profile in UNBOUNDED_JERK_PROFILES:
-            limits = replace(limits, max_jerk=math.inf)
-        return ShapedMotion(reference, planner, limits, smoothing, self._shaper,
+        return ShapedMotion(reference, planner, self.output_limits, smoothing, self._shaper,
                             start_time=start_time)
 
     def _plan_smoothed(self, start: float, goal: float, start_time: float) -> ShapedMotion:

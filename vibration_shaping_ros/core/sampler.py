@@ -101,6 +101,11 @@ class SampleTable:
         """Return the number of intervals."""
         return len(self._starts)
 
+    def intervals(self) -> Tuple[np.ndarray, np.ndarray]:
+        """Return the starts and ends (s) of the intervals: one analytic piece on each."""
+        starts = np.array(self._starts, dtype=float)
+        return starts, np.append(starts[1:], self.end_time)
+
     def shifted(self, delay: float) -> 'SampleTable':
         """Return the table of the same motion started `delay` s later (rows shared)."""
         return SampleTable([start + delay for start in self._starts],
