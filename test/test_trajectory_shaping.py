@@ -185,30 +185,48 @@ def test_a_slow_trajectory_is_not_scaled():
     assert shaped.time_scale == 1.0
 
 
-def _brute_deviation(shaped, count=3000, fine=20001):
-    """Return the largest distance of output samples to the nearest of many input samples."""
+def _brute_deviation(shaped, count=1500, fine=20001, zoom=301):
+    """
+    Return (D, below, above): D the largest distance of output samples to input samples.
+
+    The true value lies in [D - below, D + above]: the nearest input sample is at most
+    sqrt(d^2 + (step / 2)^2) from a point at d from the curve (below), and between output
+    samples the distance changes by at most the output's move (above, half the largest after
+    zooming twice into the neighbourhoods of the three largest samples).
+    """
     start = min(r.start_time for r in shaped.references)
     end = max(r.end_time for r in shaped.references)
     curve = np.stack([r.evaluate(np.linspace(start, end, fine)) for r in shaped.references], 1)
+
+    def largest(times):
+        output = np.stack([m.evaluate(times)[0] for m in shaped.motions], 1)
+        gaps = [np.min(np.linalg.norm(chunk[:, None, :] - curve[None, :, :], axis=2), axis=1)
+                for chunk in np.array_split(output, max(1, len(times) // 60))]
+        moves = np.linalg.norm(np.diff(output, axis=0), axis=1)
+        return np.concatenate(gaps), float(np.max(moves))
+
     times = np.linspace(shaped.start_time, shaped.end_time, count)
-    output = np.stack([m.evaluate(times)[0] for m in shaped.motions], 1)
-    best = 0.0
-    for chunk in np.array_split(output, 50):
-        gaps = np.linalg.norm(chunk[:, None, :] - curve[None, :, :], axis=2)
-        best = max(best, float(np.max(np.min(gaps, axis=1))))
-    # the nearest sample is at most sqrt(d^2 + (step / 2)^2) from a point at d from the curve
+    distances, _ = largest(times)
+    best, above = 0.0, 0.0
+    for index in np.argsort(distances)[-3:]:
+        grid = times
+        for _ in range(2):  # zoom in twice on the largest sample
+            window = grid[max(index - 1, 0)], grid[min(index + 1, len(grid) - 1)]
+            grid = np.linspace(*window, zoom)
+            near, move = largest(grid)
+            index = int(np.argmax(near))
+        best, above = max(best, float(np.max(near))), max(above, move / 2.0)
     step = float(np.max(np.linalg.norm(np.diff(curve, axis=0), axis=1)))
-    return best, math.sqrt(best ** 2 + step ** 2 / 4.0) - best
+    return best, math.sqrt(best ** 2 + step ** 2 / 4.0) - best, above
 
 
 @pytest.mark.parametrize('common', [True, False])
 def test_path_deviation_against_brute_force(common):
     shaped = shape_trajectory(_example(2.0), JOINTS, 'damped_jerk+zv', common_chain=common)
-    # brute force: its input grid overestimates by at most `excess`, its output grid
-    # underestimates (second order about a smooth maximum)
-    brute, excess = _brute_deviation(shaped)
+    brute, below, above = _brute_deviation(shaped)
     assert shaped.path_deviation > 1e-3
-    assert brute - excess - 1e-6 <= shaped.path_deviation <= brute + 1e-7
+    assert brute - below - 1e-7 <= shaped.path_deviation <= brute + above + 1e-7
+    assert below + above < 3e-5 * brute
 
 
 def test_one_chain_keeps_a_straight_path_exactly_and_per_joint_chains_do_not():
