@@ -242,9 +242,12 @@ def test_one_chain_keeps_a_straight_path_exactly_and_per_joint_chains_do_not():
 
 def test_shaping_cancels_the_residual_vibration_of_the_input():
     shaped = shape_trajectory(_example(2.0), JOINTS, 'ruckig+zv')
-    for residual in shaped.residuals:
+    for residual in shaped.residuals():
         assert residual.input_amplitude > 1e-5
         assert residual.percent < 1e-6
+    # on a plant 5 % off the model: ZV's 1 - cos-like residual, far below the input's
+    for residual in shaped.residuals(1.05):
+        assert 1e-3 < residual.percent < 20.0
 
 
 def test_a_trajectory_starting_elsewhere_is_joined_by_a_straight_line_from_rest():

@@ -25,6 +25,7 @@ COMMANDS = {
     'tune': 'identify the modes of a running system and apply them',
     'identification-benchmark': 'accuracy of identify on synthetic free decays',
     'jtc-points': 'what a joint_trajectory_controller executes: uniform vs exact points',
+    'shape': 'shape a given joint trajectory (a MoveIt plan): path deviation, residual',
 }
 """Subcommand -> one-line help; the module of that name in tools/ ('-' read '_') implements it."""
 

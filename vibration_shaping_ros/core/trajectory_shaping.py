@@ -47,7 +47,6 @@ Design:
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from functools import cached_property
 import math
 from typing import Callable, List, Optional, Sequence, Tuple
 
@@ -205,12 +204,12 @@ class ShapedTrajectory:
         """Points whose JTC interpolation is the output (core.controller_points)."""
         return controller_points([[motion] for motion in self.motions], self.start_time)
 
-    @cached_property
-    def residuals(self) -> Tuple[Optional[Residual], ...]:
+    def residuals(self, frequency_scale: float = 1.0) -> Tuple[Optional[Residual], ...]:
         """
         Residual vibration of each joint: output vs the input as the JTC runs it.
 
-        Simulated exactly on the joint's flexible model (FlexibleAxis.from_modes of its modes;
+        Simulated exactly on the joint's flexible model (FlexibleAxis.from_modes of its modes,
+        their frequencies x `frequency_scale`: a plant off the model the chain cancels;
         metrics.residual_amplitude); None for a joint without modes.
         """
         result = []
@@ -218,7 +217,7 @@ class ShapedTrajectory:
             if not modes:
                 result.append(None)
                 continue
-            axis = FlexibleAxis.from_modes(modes)
+            axis = FlexibleAxis.from_modes([mode.scaled(frequency_scale) for mode in modes])
             unshaped = ShapedMotion(reference, motion.planner, motion.limits,
                                     start_time=self.start_time)
             result.append(Residual(residual_amplitude(axis, unshaped),
