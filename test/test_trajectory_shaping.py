@@ -180,6 +180,26 @@ def test_the_slowest_pace_needed_holds_every_limit_and_no_faster_one_does(durati
     assert shaped.duration == pytest.approx(duration * shaped.time_scale + span, rel=1e-9)
 
 
+@example_settings(8)
+@given(trajectories(fields='pva'), st.sampled_from(['damped_jerk+zv', 'ruckig+zv']))
+def test_any_trajectory_is_shaped_from_its_start_to_its_end_within_every_limit(trajectory,
+                                                                                method):
+    names, points = trajectory
+    unbounded = JointLimits(*LIMITS.as_tuple())  # (the pieces may overshoot the points)
+    joints = [JointModel(name, unbounded, (Mode(2.0 + 3.0 * k, 0.02),))
+              for k, name in enumerate(names)]
+    shaped = shape_trajectory(_ours(names, points), joints, method)
+    assert shaped.time_scale >= 1.0
+    for j, motion in enumerate(shaped.motions):
+        assert motion.start_position == points[0].positions[j]
+        assert motion.goal == points[-1].positions[j]
+        assert np.all(_brute_peaks(motion, 4001) <= _limits(motion) * (1 + LIMIT_TOLERANCE))
+    end = points[-1].time_ns * 1e-9
+    start = points[0].time_ns * 1e-9
+    assert shaped.end_time == pytest.approx(start + (end - start) * shaped.time_scale
+                                            + shaped.motions[0].span, rel=1e-9)
+
+
 def test_a_slow_trajectory_is_not_scaled():
     shaped = shape_trajectory(_example(6.0), JOINTS, 'ruckig+zv')
     assert shaped.time_scale == 1.0
