@@ -600,11 +600,21 @@ def shape_trajectory(trajectory: JointTrajectory, joints: Sequence[JointModel],
     """
     Shape `trajectory` for `joints` (their order is the output's) with `method`'s chain.
 
-    `method` is 'profile[+shaper]' (methods.PROFILES; the profile only chooses the smoothing
-    filter of `periods` damped periods, the shaper its name); `current_states` are the
-    joints' (position, velocity, acceleration) now, None to start at the first point. The
-    output starts at `start_time` (s). Raises TrajectoryRefused (a ValueError) with the
-    reason for a trajectory that cannot be shaped, ValueError for a bad method.
+    `method` is 'profile[+shaper]' (methods.PROFILES, not 'auto'): jerk_limited and
+    damped_jerk give the chain a smoothing filter of `periods` damped periods of its first
+    mode (the box, the truncated exponential), the others none; the shaper (`vtol` for the EI
+    family) cancels the chain's other modes. `common_chain`: one chain with every joint's
+    modes (chain_modes) for all joints, else each joint's own modes.
+
+    `current_states` are the joints' (position, velocity, acceleration) at `start_time`, all
+    at rest (within FLOAT_EPSILON), or None: the output then starts at the first point. The
+    output starts at `start_time` (s): with a transition (the first point more than
+    `start_tolerance` away), the straight line to the first point, then the trajectory from
+    the end of the line or from start_time + the first point's time_from_start, the later;
+    without one, the trajectory's point i at start_time + its time_from_start (times the
+    time scale after the first point). Raises TrajectoryRefused (a ValueError) with the
+    reason for a trajectory that cannot be shaped, ValueError for a bad method or a wrong
+    number of states.
     """
     reason = validate_trajectory(trajectory, joints)
     if reason is not None:
