@@ -48,7 +48,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 import math
-from typing import Callable, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -512,18 +512,14 @@ def transition(current: Sequence[float], first: Sequence[float],
 
 
 # ---------------------------------------------------------------------------------- shaping
-def _build(references: Sequence[PiecewiseReference],
-           joined: Optional[Sequence[PiecewiseReference]], chains: Sequence[_Chain],
-           factor: float, start_time: float) -> List[ShapedMotion]:
-    """Return the motions, the trajectory `factor` x as fast, after the transition if any."""
-    motions = []
-    for index, (reference, chain) in enumerate(zip(references, chains)):
-        reference = reference.time_scaled(factor) if factor != 1.0 else reference
-        if joined is not None:
-            reference = joined[index].followed_by(reference)
-        motions.append(ShapedMotion(reference, chain.planner, chain.limits, chain.smoothing,
-                                    chain.shaper, start_time=start_time))
-    return motions
+def _motion(reference: PiecewiseReference, joined: Optional[PiecewiseReference],
+            chain: _Chain, factor: float) -> ShapedMotion:
+    """Return a joint's motion from 0: its trajectory `factor` x as fast, after `joined`."""
+    reference = reference.time_scaled(factor) if factor != 1.0 else reference
+    if joined is not None:
+        reference = joined.followed_by(reference)
+    return ShapedMotion(reference, chain.planner, chain.limits, chain.smoothing, chain.shaper,
+                        start_time=0.0)
 
 
 def fastest_factor(ratio: Callable[[float], float], high: float = 1.0,
@@ -652,21 +648,25 @@ def shape_trajectory(trajectory: JointTrajectory, joints: Sequence[JointModel],
             length = max(reference.end_time for reference in joined)
             offset = max(0.0, length - trajectory.points[0].time_from_start)
     references = [replace(r, breaks=r.breaks + offset) for r in inputs] if offset else inputs
-    for name, motion in zip(names, _build(references, joined, chains, 1.0, 0.0)):
+    built: Dict[Tuple[int, float], ShapedMotion] = {}  # (joint, factor): each built once
+
+    def motion_of(index: int, factor: float) -> ShapedMotion:
+        if (index, factor) not in built:
+            built[index, factor] = _motion(references[index],
+                                           None if joined is None else joined[index],
+                                           chains[index], factor)
+        return built[index, factor]
+
+    try:
+        factor = _fastest_for_all([lambda f, index=index: limit_ratio(motion_of(index, f))
+                                   for index in range(len(joints))])
+    except RuntimeError as error:
+        raise TrajectoryRefused(str(error)) from None
+    motions = [motion_of(index, factor) for index in range(len(joints))]
+    for name, motion in zip(names, motions):
         violation = _position_violation(motion, name)
         if violation is not None:
             raise TrajectoryRefused(violation)
-
-    def ratio_of(index: int) -> Callable[[float], float]:
-        transition_of = None if joined is None else [joined[index]]
-        return lambda factor: limit_ratio(_build([references[index]], transition_of,
-                                                 [chains[index]], factor, 0.0)[0])
-
-    try:
-        factor = _fastest_for_all([ratio_of(index) for index in range(len(joints))])
-    except RuntimeError as error:
-        raise TrajectoryRefused(str(error)) from None
-    motions = _build(references, joined, chains, factor, 0.0)
     path = [motion.reference for motion in motions]
     deviation = path_deviation(motions, path)
     if start_time:
