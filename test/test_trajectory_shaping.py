@@ -182,8 +182,8 @@ def test_the_slowest_pace_needed_holds_every_limit_and_no_faster_one_does(durati
 
 @example_settings(8)
 @given(trajectories(fields='pva'), st.sampled_from(['damped_jerk+zv', 'ruckig+zv']))
-def test_any_trajectory_is_shaped_from_its_start_to_its_end_within_every_limit(trajectory,
-                                                                                method):
+def test_any_trajectory_is_shaped_from_its_start_to_its_end_within_every_limit(
+        trajectory, method):
     names, points = trajectory
     unbounded = JointLimits(*LIMITS.as_tuple())  # (the pieces may overshoot the points)
     joints = [JointModel(name, unbounded, (Mode(2.0 + 3.0 * k, 0.02),))
