@@ -330,3 +330,19 @@ def test_controller_points_reproduce_the_output():
         expected = motion.evaluate(points.times)[0]
         assert np.allclose(points.positions[:, j], expected, atol=1e-8)
     assert points.offsets_ns[-1] * 1e-9 == pytest.approx(shaped.duration, abs=1e-8)
+
+
+def test_a_trajectory_message_is_read_as_the_controller_reads_it():
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory as Message, JointTrajectoryPoint
+    message = Message(joint_names=['b', 'a'], points=[
+        JointTrajectoryPoint(positions=[0.1, 0.2], time_from_start=Duration(sec=0)),
+        JointTrajectoryPoint(positions=[0.3, 0.4], velocities=[0.0, 0.0],
+                             time_from_start=Duration(sec=1, nanosec=250_000_000))])
+    trajectory = JointTrajectory.from_message(message)
+    assert trajectory.joint_names == ('b', 'a')
+    assert [p.time_from_start for p in trajectory.points] == [0.0, 1.25]
+    assert trajectory.points[1].positions == pytest.approx((0.3, 0.4))
+    assert trajectory.points[0].velocities == () and trajectory.points[1].velocities == (0, 0)
+    stamp, names, points = jtc.points_of(message)
+    assert [p.time_ns * 1e-9 for p in points] == [p.time_from_start for p in trajectory.points]

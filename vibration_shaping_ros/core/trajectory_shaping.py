@@ -122,6 +122,18 @@ class JointTrajectory:
         object.__setattr__(self, 'joint_names', tuple(str(n) for n in self.joint_names))
         object.__setattr__(self, 'points', tuple(self.points))
 
+    @classmethod
+    def from_message(cls, message: object) -> 'JointTrajectory':
+        """
+        Read a trajectory_msgs/JointTrajectory (any object of its shape; the header ignored).
+
+        time_from_start is sec + nanosec 1e-9 (s); absent fields stay empty.
+        """
+        return cls(tuple(message.joint_names), tuple(
+            TrajectoryPoint(point.time_from_start.sec + point.time_from_start.nanosec * 1e-9,
+                            point.positions, point.velocities, point.accelerations,
+                            point.effort) for point in message.points))
+
     @property
     def duration(self) -> float:
         """time_from_start of the last point (s)."""
