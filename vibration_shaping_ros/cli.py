@@ -26,6 +26,7 @@ COMMANDS = {
     'identification-benchmark': 'accuracy of identify on synthetic free decays',
     'jtc-points': 'what a joint_trajectory_controller executes: uniform vs exact points',
     'synchronization': 'none vs time vs phase on one goal of an arm',
+    'shape': 'shape a given joint trajectory (a MoveIt plan): path deviation, residual',
 }
 """Subcommand -> one-line help; the module of that name in tools/ ('-' read '_') implements it."""
 
