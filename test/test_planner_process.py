@@ -179,6 +179,36 @@ def test_phase_batches_are_the_cores_and_fall_back_to_time_off_the_line():
     assert reply.rejected is not None and 'in phase' in reply.rejected and not reply.motions
 
 
+def test_a_trajectory_batch_is_the_cores_shaped_trajectory():
+    from vibration_shaping_ros.core.trajectory_shaping import (JointModel, JointTrajectory,
+                                                               shape_trajectory, TrajectoryPoint)
+
+    worker, plans = service('none', 'ruckig+zv')
+    trajectory = JointTrajectory(NAMES, (
+        TrajectoryPoint(0.0, (0.1, 0.1, 0.1), (0.0,) * 3, (0.0,) * 3),
+        TrajectoryPoint(0.5, (0.5, 0.0, 0.4), (0.5, -0.2, 0.4), (0.0,) * 3),
+        TrajectoryPoint(1.2, (0.9, -0.3, 0.6), (0.0,) * 3, (0.0,) * 3)))
+    bases = holds(plans)
+    items = tuple(WorkItem(name, bases[name].ref, goal, 'trajectory')
+                  for name, goal in zip(NAMES, (0.9, -0.3, 0.6)))
+    reply = worker.handle(PlanRequest(1, 3, 0.0, 0.0, items, trajectory))
+    assert reply.rejected is None and reply.error is None, reply.rejected or reply.error
+    joints = [JointModel(name, LIMITS[name], MODES[name]) for name in NAMES]
+    expected = shape_trajectory(trajectory, joints, 'ruckig+zv', [(0.1, 0.0, 0.0)] * 3)
+    assert reply.shaped == (expected.time_scale, expected.path_deviation,
+                            expected.transition_duration)
+    for name, motion in zip(NAMES, expected.motions):
+        assert same_motion(reply.motions[name].motion, motion) and reply.motions[name].from_rest
+    # moving joints, and chains of too many impulses, are refused with the reason
+    moving = dict(bases, a=reply.motions['a'])
+    refused = worker.handle(PlanRequest(2, 3, 0.5, 0.5, tuple(
+        WorkItem(name, moving[name].ref, 0.0, 'trajectory') for name in NAMES), trajectory))
+    assert 'a moving' in refused.rejected and not refused.motions
+    worker, plans = service('none', 'ruckig+zvd')
+    refused = worker.handle(PlanRequest(1, 3, 0.0, 0.0, items, trajectory))
+    assert 'impulses' in refused.rejected
+
+
 def test_failed_replans_and_rejected_batches(monkeypatch):
     from vibration_shaping_ros.core.shaped_motion import ShapedMotion
 

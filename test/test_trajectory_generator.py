@@ -610,6 +610,73 @@ def test_phase_refuses_a_shaper_of_too_many_impulses(rclpy_context):
         node.destroy_node()
 
 
+def _trajectory_message(trajectory):
+    """Return the trajectory_msgs/JointTrajectory of a core trajectory_shaping one."""
+    from trajectory_msgs.msg import JointTrajectoryPoint
+
+    message = JointTrajectory(joint_names=list(trajectory.joint_names))
+    for point in trajectory.points:
+        seconds, nanoseconds = divmod(round(point.time_from_start * 1e9), 10 ** 9)
+        message.points.append(JointTrajectoryPoint(
+            positions=list(point.positions), velocities=list(point.velocities),
+            accelerations=list(point.accelerations),
+            time_from_start=Duration(sec=int(seconds), nanosec=int(nanoseconds))))
+    return message
+
+
+def test_a_given_trajectory_is_shaped_and_streamed(harness):
+    """~/trajectory: the core's shaped trajectory, streamed; refusals say why."""
+    from vibration_shaping_ros.core.trajectory_shaping import shape_trajectory
+    from vibration_shaping_ros.tools.shape import read_trajectory
+
+    node = harness.node
+    publisher = harness.probe.create_publisher(JointTrajectory, 'trajectory_generator/trajectory',
+                                               10)
+    assert harness.wait_for(lambda: publisher.get_subscription_count() > 0)
+    trajectory = read_trajectory(str(ROOT / 'config' / 'example_trajectory.yaml'))
+    accepted, rejected = node._goals_accepted, node._goals_rejected
+    publisher.publish(_trajectory_message(trajectory))
+    assert harness.wait_for(lambda: node._goals_accepted > accepted, timeout=60.0), \
+        node._last_rejection
+    motions = node.motions
+    start = motions[NAMES[0]].start_time
+    expected = shape_trajectory(trajectory, node.config.joints, 'damped_jerk+zv',
+                                [(0.0, 0.0, 0.0)] * 4)
+    times = np.linspace(0.0, expected.end_time + 0.2, 801)
+    for name, motion in zip(NAMES, expected.motions):
+        assert motions[name].start_time == start
+        np.testing.assert_allclose(motions[name].evaluate(start + times),
+                                   motion.evaluate(times), rtol=0, atol=1e-9)
+        assert motions[name].goal == trajectory.points[-1].positions[NAMES.index(name)]
+    status = harness.wait_for(
+        lambda: harness.last_status()[1]['trajectory_path_deviation'] != '', timeout=5.0)
+    assert status
+    values = harness.last_status()[1]
+    assert float(values['trajectory_time_scale']) == pytest.approx(expected.time_scale)
+    assert float(values['trajectory_path_deviation']) == pytest.approx(expected.path_deviation,
+                                                                       rel=1e-3)
+    # while it moves, another is refused (shaped from rest only), the motion untouched
+    publisher.publish(_trajectory_message(trajectory))
+    assert harness.wait_for(lambda: node._goals_rejected > rejected)
+    assert 'not at rest' in node._last_rejection and node.motions == motions
+    # the stream is the shaped motion
+    assert harness.wait_for(lambda: harness.last_stamp_time() > start + expected.end_time + 0.05,
+                            timeout=expected.end_time + 10.0)
+    rows = _stream(harness, since=start)
+    _check_stream_matches(rows, motions)
+    # what the controller would refuse, refused (with the reason), nothing moves
+    bad = _trajectory_message(trajectory)
+    bad.points[3].time_from_start = bad.points[2].time_from_start
+    partial = _trajectory_message(trajectory)
+    partial.joint_names = partial.joint_names[:3]
+    for message, reason in ((bad, 'strictly increasing'), (partial, 'does not name joints')):
+        rejected = node._goals_rejected
+        publisher.publish(message)
+        assert harness.wait_for(lambda: node._goals_rejected > rejected)
+        assert reason in node._last_rejection and 'trajectory refused' in node._last_rejection
+        assert node.motions == motions
+
+
 def test_planned_trajectory_waits_while_goals_wait(harness, monkeypatch):
     """~/planned_trajectory is built when no goal waits for the planner, or once overdue."""
     node = harness.node

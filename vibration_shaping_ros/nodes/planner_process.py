@@ -53,8 +53,10 @@ from vibration_shaping_ros.core.hermite import interpolate
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.sampler import SampleTable
 from vibration_shaping_ros.core.shaped_motion import ShapedMotion, synchronized
-from vibration_shaping_ros.core.synchronization import (distance_from_line, phase_planned,
-                                                        phase_replanned)
+from vibration_shaping_ros.core.synchronization import (check_phase, distance_from_line,
+                                                        phase_planned, phase_replanned)
+from vibration_shaping_ros.core.trajectory_shaping import (JointModel, JointTrajectory,
+                                                           shape_trajectory, ShapedTrajectory)
 from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory
 
 PARENT_CHECK_S = 0.5
@@ -107,7 +109,9 @@ class WorkItem:
     kind 'goal': to `goal` from the joint's motion `base` (its latest): from rest if `base`
     has ended at the request's `now`, else replanned from the request's `replan_at`. Kind
     'excitation': the same, but planned from rest with plain ruckig within the joint's limits
-    (no smoothing, no shaper, never synchronised), whatever the Setup's planner.
+    (no smoothing, no shaper, never synchronised), whatever the Setup's planner. Kind
+    'trajectory': the joint follows the request's trajectory (shaped from rest; `goal` is its
+    last position).
     """
 
     joint: str
@@ -118,13 +122,19 @@ class WorkItem:
 
 @dataclass(frozen=True)
 class PlanRequest:
-    """A batch of work items, planned with the Setup of `generation` (motion times, s)."""
+    """
+    A batch of work items, planned with the Setup of `generation` (motion times, s).
+
+    `trajectory`: the given trajectory (core/trajectory_shaping.py) that the items of kind
+    'trajectory' follow, every joint of the Setup.
+    """
 
     serial: int
     generation: int
     now: float
     replan_at: float
     items: Tuple[WorkItem, ...]
+    trajectory: Optional[JointTrajectory] = None
 
 
 @dataclass(frozen=True)
@@ -180,7 +190,9 @@ class PlanReply:
     again; `rejected`: why the batch was refused (a plan from rest failed: nothing planned);
     `error`: an internal error (traceback), nothing planned. `synchronization`: how the
     batch's joints were planned together ('none', 'time' or 'phase'; `note` says why a phase
-    batch fell back to time).
+    batch fell back to time). `shaped`: for a batch with a trajectory, (its time scale, the
+    largest joint-space distance of the shaped path from the input's, the joining transition's
+    duration) (trajectory_shaping.ShapedTrajectory).
     """
 
     serial: int
@@ -191,6 +203,7 @@ class PlanReply:
     seconds: float = 0.0  # planning time in the planner process
     synchronization: str = 'none'
     note: str = ''
+    shaped: Optional[Tuple[float, float, float]] = None
 
 
 @dataclass(frozen=True)
@@ -293,12 +306,22 @@ class PlanningService:
                 raise RuntimeError(f'request of generation {request.generation}, setup '
                                    f'{None if setup is None else setup.generation}')
             for item in request.items:
-                if item.kind not in ('goal', 'excitation'):
+                if item.kind not in ('goal', 'excitation', 'trajectory'):
                     raise ValueError(f'unknown work item kind {item.kind!r}')
             bases = {item.joint: self._motion(item.base) for item in request.items}
             goals = [item for item in request.items if item.kind == 'goal']
-            synchronization, note = setup.synchronization, ''
+            synchronization, note, shaped = setup.synchronization, '', None
             motions: Dict[str, ShapedMotion] = {}
+            if request.trajectory is not None:
+                try:
+                    result = self._shape(request, bases)
+                except ValueError as error:
+                    return PlanReply(request.serial, rejected=f'trajectory refused: {error}',
+                                     seconds=time.perf_counter() - began)
+                motions.update(zip(result.joint_names, result.motions))
+                shaped = (result.time_scale, result.path_deviation,
+                          result.transition_duration)
+                synchronization = 'trajectory'
             if synchronization == 'phase' and len(goals) > 1:
                 names = [item.joint for item in goals]
                 targets = [item.goal for item in goals]
@@ -357,7 +380,32 @@ class PlanningService:
             return PlanReply(request.serial, error=traceback.format_exc(),
                              seconds=time.perf_counter() - began)
         return PlanReply(request.serial, planned, failed, seconds=time.perf_counter() - began,
-                         synchronization=synchronization, note=note)
+                         synchronization=synchronization, note=note, shaped=shaped)
+
+    def _shape(self, request: PlanRequest, bases: Mapping[str, ShapedMotion]
+               ) -> ShapedTrajectory:
+        """
+        Shape the request's trajectory from the joints' rest, with the Setup's method.
+
+        One common filter chain for every joint (trajectory_shaping: it keeps the path's
+        timing across joints), holding every mode of every joint: at most MAX_PHASE_IMPULSES
+        shaper impulses, as for phase goals. Raises ValueError (TrajectoryRefused) with why.
+        """
+        setup = self._setup
+        names = setup.joint_names
+        planners = [setup.planners[name] for name in names]
+        if not all(isinstance(planner, MotionPlanner) for planner in planners):
+            raise ValueError('profile auto does not shape trajectories: choose a profile')
+        check_phase(planners)
+        moving = [name for name in names if request.now < bases[name].end_time]
+        if moving:
+            raise ValueError(f'{", ".join(moving)} moving: a trajectory is shaped from rest')
+        joints = [JointModel(name, planner.limits, planner.modes)
+                  for name, planner in zip(names, planners)]
+        return shape_trajectory(request.trajectory, joints, planners[0].method,
+                                [(bases[name].goal, 0.0, 0.0) for name in names],
+                                start_time=request.now, periods=planners[0].periods or 1,
+                                vtol=planners[0].vtol)
 
     def build(self, request: BuildRequest) -> BuildReply:
         """

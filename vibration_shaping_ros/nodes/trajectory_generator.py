@@ -3,6 +3,10 @@ trajectory_generator: goals in, shaped setpoints out.
 
 Topics (names relative to the node's namespace):
   ~/goal               sensor_msgs/JointState in: target positions (a subset of the joints)
+  ~/trajectory         trajectory_msgs/JointTrajectory in: a given trajectory for every joint
+                       (a MoveIt plan), shaped from rest (core/trajectory_shaping.py: one
+                       common filter chain, slowed by uniform time scaling until every limit
+                       holds); refused with the reason otherwise
   ~/excitation_goal    sensor_msgs/JointState in: like ~/goal, for joints at rest only, each
                        planned once unshaped and time-optimal (see below); used to identify
                        the modes (`vibration-shaping tune`)
@@ -76,6 +80,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from vibration_shaping_ros.core.trajectory_shaping import JointTrajectory as TrajectoryInput
+from vibration_shaping_ros.core.trajectory_shaping import validate_trajectory
 from vibration_shaping_ros.nodes.parameters import (
     declare_generator_parameters,
     generator_config_from_node,
@@ -114,6 +120,9 @@ LOOKAHEAD_DECAY = 0.9  # per plan, down to LOOKAHEAD_FACTOR x the round trip
 #: planner_process.START_TIMEOUT_S (auto designs its shapers then).
 PLANNER_TIMEOUT = 5.0
 AUTO_PLAN_TIMEOUT = 10.0
+#: A batch with a given trajectory may take this much more (s): its shaping searches the
+#: fastest pace that holds the limits (0.1 to 2 s for a MoveIt plan of tens of points).
+TRAJECTORY_PLAN_TIMEOUT = 20.0
 #: The planner process's command line (None: planner_process.planner_command()).
 PLANNER_COMMAND: Optional[Sequence[str]] = None
 #: ~/planned_trajectory is built when no goal waits for the planner, or once it has been
@@ -205,6 +214,8 @@ class TrajectoryGenerator(Node):
         self._reported_stale = -1
         self._pending: Dict[str, Tuple[float, int]] = {}  # joint -> (position, goal serial)
         self._excitations: Dict[str, int] = {}  # joint -> serial of its excitation goal
+        self._trajectory: Optional[Tuple[int, TrajectoryInput]] = None  # pending, its serial
+        self._shaped: Optional[Tuple[float, float, float]] = None  # the last one's figures
         self._pending_goals = 0  # valid goals received and not sent to the planner yet
         self._goal_serial = 0
         self._in_flight: Optional[_Batch] = None
@@ -244,6 +255,8 @@ class TrajectoryGenerator(Node):
         self._goal_sub = self.create_subscription(JointState, '~/goal', self._on_goal, 10)
         self._excitation_sub = self.create_subscription(JointState, '~/excitation_goal',
                                                         self._on_excitation_goal, 10)
+        self._trajectory_sub = self.create_subscription(JointTrajectory, '~/trajectory',
+                                                        self._on_trajectory, 10)
         self._timer = self.create_timer(1.0 / self._config.rate_hz, self._on_tick)
         self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self._diagnostics_due_timer = self.create_timer(DIAGNOSTICS_MIN_INTERVAL,
@@ -336,6 +349,44 @@ class TrajectoryGenerator(Node):
         """Validate an excitation goal (joints at rest only) and make it pending, unshaped."""
         self._take_goal(message, True)
 
+    def _on_trajectory(self, message: JointTrajectory) -> None:
+        """
+        Take a given trajectory (a MoveIt plan) for every joint, from rest; or refuse it.
+
+        It is checked here as the controller would check it (and for what shaping needs:
+        core/trajectory_shaping.validate_trajectory), made the pending goal of every joint,
+        and shaped by the planner process. A later goal for some joint, before it is
+        planned, supersedes it.
+        """
+        try:
+            trajectory = TrajectoryInput.from_message(message)
+        except (TypeError, ValueError) as error:  # (a message that is not one)
+            self._reject(f'trajectory refused: {error}')
+            return
+        config = self._config
+        refusal = validate_trajectory(trajectory, config.joints)
+        if refusal is None and config.profile == 'auto':
+            refusal = 'profile auto does not shape trajectories: choose a profile'
+        with self._lock:
+            if refusal is None:
+                busy = self._not_at_rest(dict.fromkeys(self._names, 0.0))
+                if self._planner.state == 'restarting':
+                    refusal = (f'planner process restarting after a fault '
+                               f'({self._planner.last_fault})')
+                elif busy:
+                    refusal = (f'{", ".join(busy)} not at rest (a trajectory is shaped from '
+                               'rest)')
+            if refusal is None:
+                self._goal_serial += 1
+                last = dict(zip(trajectory.joint_names, trajectory.points[-1].positions))
+                self._pending.update((name, (last[name], self._goal_serial))
+                                     for name in self._names)
+                self._trajectory = (self._goal_serial, trajectory)
+                self._pending_goals += 1
+                self._dispatch()
+        if refusal is not None:
+            self._reject(f'trajectory refused: {refusal}')
+
     def _take_goal(self, message: JointState, excitation: bool) -> None:
         """Validate a goal, make it pending and dispatch it, or reject it with the reason."""
         prefix = 'excitation goal: ' if excitation else ''
@@ -364,6 +415,24 @@ class TrajectoryGenerator(Node):
         if refusal is not None:
             self._reject(refusal)
 
+    def _take_trajectory(self, pending: Dict[str, Tuple[float, int]]
+                         ) -> Optional[TrajectoryInput]:
+        """
+        Return the pending trajectory if every joint still waits for it (lock held).
+
+        If a later goal took some joints first, the trajectory is superseded: its other
+        joints' entries leave `pending` (the batch counts it as superseded).
+        """
+        if self._trajectory is None:
+            return None
+        (serial, trajectory), self._trajectory = self._trajectory, None
+        mine = [name for name, (_, owner) in pending.items() if owner == serial]
+        if len(mine) == len(self._names):
+            return trajectory
+        for name in mine:
+            del pending[name]
+        return None
+
     def _not_at_rest(self, goal: Dict[str, float]) -> List[str]:
         """Return the joints of `goal` that move or whose goal waits or is planned (lock held)."""
         now = self._now()
@@ -385,15 +454,21 @@ class TrajectoryGenerator(Node):
             now = self._now()
             pending, self._pending = self._pending, {}
             count, self._pending_goals = self._pending_goals, 0
+            trajectory, kind = self._take_trajectory(pending), {}
+            if trajectory is not None:
+                kind = dict.fromkeys(self._names, 'trajectory')
+            kind.update((name, 'excitation') for name, (_, serial) in pending.items()
+                        if self._excitations.get(name) == serial)
             self._request_serial += 1
             items = tuple(WorkItem(name, self._schedules[name][-1].ref, position,
-                                   'excitation' if self._excitations.get(name) == serial
-                                   else 'goal')
+                                   kind.get(name, 'goal'))
                           for name, (position, serial) in pending.items())
             request = PlanRequest(self._request_serial, self._generation, now,
-                                  now + self._lookahead, items)
+                                  now + self._lookahead, items, trajectory)
             allowance = PLANNER_TIMEOUT + (AUTO_PLAN_TIMEOUT * len(items)
                                            if self._config.profile == 'auto' else 0.0)
+            if trajectory is not None:
+                allowance += TRAJECTORY_PLAN_TIMEOUT
             if planner.send(request, allowance):
                 self._in_flight = _Batch(request.serial, request.generation, pending, count,
                                          now, self._lookahead)
@@ -437,6 +512,7 @@ class TrajectoryGenerator(Node):
             count = (batch.count if batch is not None else 0) + self._pending_goals
             self._pending, self._pending_goals = {}, 0
             self._excitations.clear()  # (of goals pending or in flight: refused with them)
+            self._trajectory = None
             if self._build_in_flight:
                 self._build_in_flight = False
                 self._planned_due = True
@@ -547,6 +623,11 @@ class TrajectoryGenerator(Node):
                 schedule.append(motion)
         self._goals_accepted += len(planned)
         self._last_synchronization = reply.synchronization
+        if reply.shaped is not None:
+            self._shaped = reply.shaped
+            scale, deviation, transition = reply.shaped
+            logs.append(('info', f'trajectory shaped: time scale {scale:.4g}, path deviation '
+                                 f'{deviation:.3g}, transition {transition:.3f} s'))
         if reply.note:
             logs.append(('replan', f'{", ".join(motions)}: {reply.note}'))
         self._last_rejection = None
@@ -646,7 +727,7 @@ class TrajectoryGenerator(Node):
             lookahead = self._lookahead
             planning, round_trip = self._planning_s, self._round_trip_s
             points, degree, relative_error, deviation = self._planned_points
-            synchronization = self._last_synchronization
+            synchronization, shaped = self._last_synchronization, self._shaped
         state = planner.state
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: motion'
@@ -668,6 +749,8 @@ class TrajectoryGenerator(Node):
             ('synchronization', config.synchronization),
             ('last_synchronization', synchronization),
             ('path_deviation', f'{deviation:.3g}'),
+            ('trajectory_time_scale', '' if shaped is None else f'{shaped[0]:.6g}'),
+            ('trajectory_path_deviation', '' if shaped is None else f'{shaped[1]:.3g}'),
             ('rate_hz', f'{config.rate_hz:g}'),
             ('planned_duration_s', f'{planned_duration:.6f}'),
             ('remaining_s', f'{max(0.0, planned_end - now):.6f}'),
