@@ -34,6 +34,7 @@ from .limits import JointLimits, Mode
 from .methods import MotionPlanner
 from .reference import PiecewiseReference
 from .shaped_motion import ShapedMotion
+from .trajectory_shaping import chain_modes
 
 SYNCHRONIZATIONS = ('none', 'time', 'phase')
 """Values of the generator's `synchronization` parameter."""
@@ -52,9 +53,7 @@ _PROPORTIONAL = 1e-11  # images of one motion have coefficients proportional to 
 
 def phase_modes(planners: Sequence[MotionPlanner]) -> Tuple[Mode, ...]:
     """Return every mode of `planners`' joints once, lowest frequency first."""
-    modes = {(mode.frequency_hz, mode.damping): mode
-             for planner in planners for mode in planner.modes}
-    return tuple(modes[key] for key in sorted(modes))
+    return chain_modes([planner.modes for planner in planners])
 
 
 def _lead_planner(planners: Sequence[MotionPlanner], limits: JointLimits) -> MotionPlanner:

@@ -71,7 +71,7 @@ import math
 import sys
 import threading
 from time import monotonic
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -369,13 +369,7 @@ class TrajectoryGenerator(Node):
             refusal = 'profile auto does not shape trajectories: choose a profile'
         with self._lock:
             if refusal is None:
-                busy = self._not_at_rest(dict.fromkeys(self._names, 0.0))
-                if self._planner.state == 'restarting':
-                    refusal = (f'planner process restarting after a fault '
-                               f'({self._planner.last_fault})')
-                elif busy:
-                    refusal = (f'{", ".join(busy)} not at rest (a trajectory is shaped from '
-                               'rest)')
+                refusal = self._start_refusal(self._names, 'trajectory', True)
             if refusal is None:
                 self._goal_serial += 1
                 last = dict(zip(trajectory.joint_names, trajectory.points[-1].positions))
@@ -396,15 +390,11 @@ class TrajectoryGenerator(Node):
             self._reject(f'{prefix}{error}')
             return
         with self._lock:
-            busy = self._not_at_rest(goal) if excitation else []
-            if self._planner.state == 'restarting':
-                refusal = (f'{prefix}planner process restarting after a fault '
-                           f'({self._planner.last_fault}): goal not planned')
-            elif busy:
-                refusal = (f'excitation goal: {", ".join(busy)} not at rest (an excitation '
-                           'starts from rest only)')
+            refusal = self._start_refusal(goal, 'excitation' if excitation else 'goal',
+                                          excitation)
+            if refusal is not None:
+                refusal = prefix + refusal
             else:
-                refusal = None
                 self._goal_serial += 1
                 self._pending.update((name, (position, self._goal_serial))
                                      for name, position in goal.items())
@@ -433,7 +423,19 @@ class TrajectoryGenerator(Node):
             del pending[name]
         return None
 
-    def _not_at_rest(self, goal: Dict[str, float]) -> List[str]:
+    def _start_refusal(self, names: Iterable[str], what: str, from_rest: bool
+                       ) -> Optional[str]:
+        """Return why `what` for `names` cannot be planned now, or None (lock held)."""
+        if self._planner.state == 'restarting':
+            return (f'planner process restarting after a fault ({self._planner.last_fault}): '
+                    f'{what} not planned')
+        busy = self._not_at_rest(names) if from_rest else []
+        if busy:
+            article = 'an' if what[0] in 'aeiou' else 'a'
+            return f'{", ".join(busy)} not at rest ({article} {what} starts from rest only)'
+        return None
+
+    def _not_at_rest(self, goal: Iterable[str]) -> List[str]:
         """Return the joints of `goal` that move or whose goal waits or is planned (lock held)."""
         now = self._now()
         planning = self._in_flight.pending if self._in_flight is not None else {}
