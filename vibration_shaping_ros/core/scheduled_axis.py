@@ -70,6 +70,17 @@ def _polynomial(times: np.ndarray, p: np.ndarray, v: np.ndarray,
     return poly
 
 
+def cubic_inputs(times: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Cubic input U (N, 4) of each quintic Hermite interval (flexible_axis.py's, normalised)."""
+    data = np.column_stack([v[:-1], a[:-1], np.diff(p), v[1:], a[1:]])
+    steps = np.diff(times)
+    # one map per step length (to the picosecond, as FlexibleAxis caches its steps)
+    keys, first, index = np.unique(np.rint(steps * 1e12), return_index=True,
+                                   return_inverse=True)
+    maps = np.stack([_hermite_input_map(steps[i]) for i in first])
+    return np.einsum('nij,nj->ni', maps[index.reshape(-1)], data)
+
+
 def _exponential(matrices: np.ndarray) -> np.ndarray:
     """
     Matrix exponentials of a batch (..., n, n): Taylor series after scaling and squaring.
@@ -301,9 +312,7 @@ class ScheduledAxis:
         states = np.empty((len(t), self.order))
         states[0] = x
         if len(h):
-            inputs = np.stack([_hermite_input_map(step) for step in h]) @ np.column_stack(
-                [v[:-1], acc[:-1], np.diff(p), v[1:], acc[1:]])[..., None]
-            inputs = inputs[..., 0]                                     # (N, 4)
+            inputs = cubic_inputs(t, p, v, acc)                           # (N, 4)
             scale = self._scale(float(np.max(np.abs(acc))), x.reshape(-1, 2))
             prop = self.propagators(h, inputs, _polynomial(t, sp, sv, sa), scale)
             phi = prop[..., :2, :2]
@@ -316,6 +325,34 @@ class ScheduledAxis:
         return SimulationResult(times=t, deflection=states[:, 0::2].sum(axis=1),
                                 deflection_rate=states[:, 1::2].sum(axis=1), state=x,
                                 states=states if keep_states else None)
+
+    def end_weights(self, times: ArrayLike, scheduling: Trajectory,
+                    acceleration: float) -> np.ndarray:
+        """
+        Weights W (N, K, 2, 4): the state at times[-1] from rest is sum_i W[i] U_i.
+
+        U_i the cubic input of interval i (cubic_inputs) of any actuator motion, the plant
+        scheduled along `scheduling` (positions, velocities, accelerations at `times`);
+        `acceleration` (unit/s^2) sets the state scale of the error bound.
+        """
+        t = np.asarray(times, dtype=float).reshape(-1)
+        sp, sv, sa = (np.asarray(row, dtype=float).reshape(-1) for row in scheduling)
+        if len(t) < 2 or np.any(np.diff(t) <= 0.0):
+            raise ValueError('the weights need at least two strictly increasing times')
+        scale = self._scale(float(acceleration), np.zeros((len(self.modes), 2)))
+        inputs = np.column_stack([np.full(len(t) - 1, float(acceleration)),
+                                  np.zeros((len(t) - 1, _INPUTS - 1))])
+        prop = self.propagators(np.diff(t), inputs, _polynomial(t, sp, sv, sa), scale)
+        phi = prop[..., :2, :2]
+        # products Phi_{N-1} ... Phi_i by doubling (log2 N batched products)
+        suffix, span = phi.copy(), 1
+        while span < len(phi):
+            suffix[:-span] = suffix[span:] @ suffix[:-span]
+            span *= 2
+        to_end = np.empty_like(phi)
+        to_end[:-1] = suffix[1:]
+        to_end[-1] = np.eye(2)
+        return to_end @ prop[..., :2, 2:]
 
     def state_within(self, state: ArrayLike, h: float, s0: Tuple[float, float, float],
                      s1: Tuple[float, float, float], tau: float) -> np.ndarray:

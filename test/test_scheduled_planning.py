@@ -1,0 +1,99 @@
+"""Phase-wise shaping and the scheduled methods: exact ends, limits, cancellation."""
+import math
+
+import numpy as np
+import pytest
+
+from vibration_shaping_ros.core.limits import JointLimits, Mode
+from vibration_shaping_ros.core.methods import MotionPlanner
+from vibration_shaping_ros.core.metrics import simulate_motion
+from vibration_shaping_ros.core.phase_shaping import aligned, EdgeFilter, phases, \
+    reference_edges, shaped_reference
+from vibration_shaping_ros.core.schedule import FrequencySchedule
+from vibration_shaping_ros.core.scheduled_axis import ScheduledAxis
+from vibration_shaping_ros.core.scheduled_planning import parse_scheduled_method, \
+    ScheduledPlanner
+from vibration_shaping_ros.core.shaped_motion import ReferencePlanner, ShapedMotion
+from vibration_shaping_ros.core.shapers import zvd
+
+LIMITS = JointLimits(1.0, 3.0, 30.0)
+MODES = (Mode(3.0, 0.02),)
+FALLING = FrequencySchedule([0.0, 1.0], [1.0, 0.6])
+
+
+@pytest.mark.parametrize('jerk', [30.0, math.inf])
+def test_edges_rebuild_the_reference_and_one_shaper_is_the_shaped_motion(jerk):
+    planner = ReferencePlanner('ruckig', 1.0, 3.0, jerk)
+    reference = planner.plan((0.2, 0.0, 0.0), 1.3, 0.5)
+    edges = reference_edges(reference)
+    assert len(edges) == 4 and phases(edges) == [0, 0, 1, 1]
+    times = np.linspace(0.4, reference.end_time + 0.4, 3001)
+    plain = shaped_reference(reference, edges, aligned(edges, [EdgeFilter()] * len(edges)))
+    assert np.max(np.abs(plain.derivatives(times, 3) - reference.derivatives(times, 3))) \
+        < 1e-12
+    # the same shaper on every edge: ShapedMotion's convolution of the whole reference
+    shaper = zvd(Mode(2.0, 0.05))
+    output = shaped_reference(reference, edges, aligned(edges, [EdgeFilter(shaper)] * 4))
+    motion = ShapedMotion(reference, planner, LIMITS, shaper=shaper, start_time=0.5)
+    assert np.max(np.abs(output.derivatives(times, 3) - motion.evaluate(times, 3))) < 1e-12
+
+
+def test_parse_scheduled_method():
+    assert parse_scheduled_method('ruckig+zvd@edges') == ('ruckig', 'zvd', 'edges')
+    assert parse_scheduled_method('jerk_limited') == ('jerk_limited', 'none', None)
+    for bad in ('ruckig@nowhere', 'quintic+zv@edges', 'damped_jerk@phases', 'ruckig+xx@end'):
+        with pytest.raises(ValueError):
+            parse_scheduled_method(bad)
+
+
+@pytest.mark.parametrize('method', ['ruckig+zv@edges', 'trapezoid+zvd@edges',
+                                    'jerk_limited@phases', 'ruckig+ei@phases',
+                                    'ruckig+2hump_ei@range', 'jerk_limited+zvd@end'])
+def test_scheduled_motions_end_at_the_goal_at_rest_within_the_limits(method):
+    modes = MODES + (Mode(8.0, 0.05),)
+    schedule = FrequencySchedule([0.0, 0.5, 1.0], [[1.0, 1.0], [0.8, 0.9], [0.6, 0.7]])
+    for start, goal in ((0.0, 1.0), (0.9, 0.3)):
+        motion = ScheduledPlanner(method, LIMITS, modes, schedule).plan(start, goal, 0.25)
+        assert motion.start_time == 0.25
+        # (a trapezoid's acceleration jumps at the start; a shaped motion's position there
+        # is a sum of copies: rounding)
+        assert motion.evaluate([0.25])[:2, 0] == pytest.approx([start, 0.0], abs=1e-12)
+        assert motion.evaluate([motion.end_time + 1e-9])[:, 0].tolist() == [goal, 0, 0, 0]
+        assert motion.limit_violations() == ()
+
+
+def test_a_constant_schedule_plans_as_today():
+    constant = FrequencySchedule.constant()
+    for method in ('ruckig+zvd@start', 'ruckig+zvd@mid', 'jerk_limited@end', 'ruckig+zvd'):
+        got = ScheduledPlanner(method, LIMITS, MODES, constant).plan(0.0, 1.0)
+        today = MotionPlanner.from_method(method.partition('@')[0], LIMITS, MODES).plan(0.0, 1.0)
+        assert got.duration == today.duration
+    # phase-wise ZVD on a constant plant is the ZVD: no residual
+    plant = ScheduledAxis(MODES, constant).along(1.0)
+    motion = ScheduledPlanner('ruckig+zvd@edges', LIMITS, MODES, constant).plan(0.0, 1.0)
+    assert np.sum(plant.residual_envelope(simulate_motion(plant, motion).end_state)) < 1e-9
+
+
+def test_edge_wise_shaping_cancels_a_40_percent_fall():
+    plant = ScheduledAxis(MODES, FALLING).along(1.0)
+
+    def residual(method):
+        motion = ScheduledPlanner(method, LIMITS, MODES, FALLING).plan(0.0, 1.0)
+        return float(np.sum(plant.residual_envelope(simulate_motion(plant, motion).end_state)))
+
+    fixed = min(residual('ruckig+zvd@start'), residual('ruckig+zvd@end'))
+    assert fixed > 1e-3                    # ~3.5e-3 m: the end frequency's ZVD misses
+    assert residual('ruckig+zv@edges') < 1e-2 * fixed
+
+
+def test_another_joint_schedules_the_edges():
+    elbow = MotionPlanner('ruckig', JointLimits(2.0, 6.0, 60.0)).plan(0.0, 1.0, 0.0)
+    schedule = FrequencySchedule([0.0, 1.0], [1.0, 0.7], joint='elbow')
+    planner = ScheduledPlanner('ruckig+zvd@edges', LIMITS, MODES, schedule,
+                               scheduling=lambda t: elbow.evaluate(t)[:3])
+    motion = planner.plan(0.0, 0.5)
+    assert motion.limit_violations() == ()
+    assert motion.evaluate([motion.end_time + 1e-9])[0, 0] == 0.5
+    plant = ScheduledAxis(MODES, schedule).along(1.0, lambda t: elbow.evaluate(t)[:3])
+    response = simulate_motion(plant, motion)
+    assert np.sum(plant.residual_envelope(response.end_state)) < 1e-5
