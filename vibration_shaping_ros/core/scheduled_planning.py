@@ -168,7 +168,7 @@ class ScheduledPlanner:
                 start, goal, start_time)
         if where in PIECEWISE:
             return self._plan_pieces(start, goal, start_time)
-        low, high = self._move_range(start, goal, start_time, where)
+        low, high = self.move_range(start, goal, start_time, where)
         lowest, highest = self._band(low, high)
         modes = tuple(Mode(0.5 * (bottom.frequency_hz + top.frequency_hz), bottom.damping)
                       for bottom, top in zip(lowest, highest))
@@ -191,9 +191,9 @@ class ScheduledPlanner:
             return np.asarray(self.scheduling(times), dtype=float)[:3]
         return motion.derivatives(times, 3)
 
-    def _move_range(self, start: float, goal: float, start_time: float,
+    def move_range(self, start: float, goal: float, start_time: float,
                     where: str) -> Tuple[float, float]:
-        """Scheduling positions (low, high) of `where` over the move (a point but `range`)."""
+        """Return the scheduling positions (low, high) of `where` in the move (`range`: all)."""
         if self.scheduling is None:
             points = {'start': (start, start), 'end': (goal, goal),
                       'mid': (0.5 * (start + goal),) * 2,
