@@ -70,6 +70,8 @@ class ScheduledAutoPlanner:
     frequency of the schedule, `scheduling` another joint's rows (p, v, a) at absolute times.
     """
 
+    method = 'auto'
+
     def __init__(self, limits: JointLimits, modes: Sequence[Mode], schedule: FrequencySchedule,
                  tolerance: float = 1e-4, uncertainty: float = 0.0,
                  scheduling: Optional[Scheduling] = None) -> None:

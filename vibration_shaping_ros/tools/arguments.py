@@ -6,6 +6,7 @@ import math
 from typing import List, Optional
 
 from ..core.limits import Mode
+from ..core.schedule import FrequencySchedule
 
 
 class UsageError(Exception):
@@ -23,6 +24,14 @@ def mode(text: str) -> Mode:
     """Parse a --mode option 'F:Z' (Hz, damping ratio) or 'F' (undamped)."""
     try:
         return Mode.parse(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def frequency_scale(text: str) -> FrequencySchedule:
+    """Parse a --frequency-scale option 'Q:S[,Q:S...]' (own position -> frequency factor)."""
+    try:
+        return FrequencySchedule.parse(text)
     except ValueError as error:
         raise argparse.ArgumentTypeError(str(error)) from None
 

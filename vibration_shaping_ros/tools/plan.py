@@ -2,7 +2,9 @@
 `vibration-shaping plan`: plan one move and write its samples or summary.
 
 The move options (--start, --goal, limits, --mode) and the planner of a method are shared with
-`compare`.
+`compare`. With --frequency-scale the modes follow a schedule in the joint's own position:
+'PROFILE[+SHAPER]@WHERE' methods (core/scheduled_planning.py) are tuned to it, and `auto` is
+the scheduled auto (core/scheduled_auto.py).
 """
 from __future__ import annotations
 
@@ -11,14 +13,17 @@ import csv
 from dataclasses import replace
 import json
 import math
-from typing import Dict, Sequence, TextIO, Union
+from typing import Dict, Optional, Sequence, TextIO, Union
 
 import numpy as np
 
-from .arguments import check_positive, mode, UsageError
+from .arguments import check_positive, frequency_scale, mode, UsageError
 from ..core.auto import AutoPlanner
 from ..core.limits import JointLimits, Mode
 from ..core.methods import MotionPlanner
+from ..core.schedule import FrequencySchedule
+from ..core.scheduled_auto import ScheduledAutoPlanner
+from ..core.scheduled_planning import ScheduledPlanner
 
 COLUMNS = ['t', 'position', 'velocity', 'acceleration', 'jerk']
 
@@ -35,6 +40,11 @@ def add_move_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--mode', type=mode, action='append', default=[], metavar='F:Z',
                         help='design mode, frequency (Hz) and damping ratio; repeatable, the '
                              'first is the one jerk_limited and damped_jerk tune to')
+    parser.add_argument('--frequency-scale', type=frequency_scale, metavar='Q:S[,Q:S...]',
+                        help='every mode frequency times S at the joint position Q, piecewise '
+                             'linear, clamped beyond the end points (e.g. 0:1,1.5:0.7); '
+                             "enables the methods 'profile[+shaper]@start|mid|end|range|"
+                             "phases|edges'")
 
 
 def limits_of(args: argparse.Namespace) -> JointLimits:
@@ -58,10 +68,24 @@ def check_auto_arguments(args: argparse.Namespace) -> None:
         raise UsageError(f'--uncertainty must satisfy 0 <= u < 0.5, got {args.uncertainty}')
 
 
+Planner = Union[MotionPlanner, AutoPlanner, ScheduledPlanner, ScheduledAutoPlanner]
+"""What make_planner returns: each has method, limits, plan, hold and describe."""
+
+
 def make_planner(method: str, limits: JointLimits, modes: Sequence[Mode],
-                 tolerance: float = 1e-4, uncertainty: float = 0.0
-                 ) -> Union[MotionPlanner, AutoPlanner]:
-    """Return a MotionPlanner for 'profile[+shaper]', or an AutoPlanner for 'auto'."""
+                 tolerance: float = 1e-4, uncertainty: float = 0.0,
+                 schedule: Optional[FrequencySchedule] = None) -> Planner:
+    """
+    Return the planner of 'profile[+shaper]' (MotionPlanner) or 'auto' (AutoPlanner).
+
+    With a `schedule` (or an '@' placement in `method`): ScheduledPlanner, and for 'auto'
+    ScheduledAutoPlanner.
+    """
+    if schedule is not None or '@' in method:
+        schedule = schedule or FrequencySchedule.constant()
+        if method == 'auto':
+            return ScheduledAutoPlanner(limits, modes, schedule, tolerance, uncertainty)
+        return ScheduledPlanner(method, limits, tuple(modes), schedule)
     if method == 'auto':
         return AutoPlanner(limits, modes, tolerance, uncertainty)
     return MotionPlanner.from_method(method, limits, modes)
@@ -84,7 +108,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     output.add_argument('--json', action='store_true', help='summary and samples as JSON')
 
 
-def _summary(planner: MotionPlanner, motion, samples: np.ndarray) -> Dict[str, object]:
+def _summary(planner: Planner, motion, samples: np.ndarray) -> Dict[str, object]:
     velocity, acceleration, jerk, (low, high) = motion.peaks()
     return {'method': planner.method, 'description': planner.describe(motion),
             'duration_s': motion.duration, 'peak_velocity': velocity,
@@ -98,7 +122,7 @@ def run_command(args: argparse.Namespace, out: TextIO) -> None:
     check_positive('--rate', args.rate)
     check_auto_arguments(args)
     planner = make_planner(args.method, limits_of(args), args.mode, args.tolerance,
-                           args.uncertainty)
+                           args.uncertainty, args.frequency_scale)
     motion = planner.plan(args.start, args.goal, 0.0)
     count = int(math.floor(motion.duration * args.rate + 1e-9)) + 1
     times = np.append(np.arange(count) / args.rate, [motion.end_time])
