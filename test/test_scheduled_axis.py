@@ -149,6 +149,22 @@ def test_state_within_is_the_simulation_of_the_part_interval():
     assert np.array_equal(plant.state_within(state, h, tuple(s0), tuple(s1), 0.0), state)
 
 
+@pytest.mark.parametrize('rtol', [1e-8, 1e-12])
+def test_one_step_is_the_simulation_of_one_interval(rtol):
+    # rtol 1e-8: the one-batch path of short steps; 1e-12: it refines (propagators)
+    plant = ScheduledAxis(MODES, FrequencySchedule([0.0, 1.0], [1.0, 0.6]), rtol=rtol)
+    state = np.array([1e-3, 2e-2, -2e-4, 1e-2])
+    s0, s1 = (0.3, 1.0, 0.5), (0.302, 1.0, 0.4)
+    interval = plant.simulate([0.0, 0.002], *zip(s0, s1), x0=state).state
+    assert np.max(np.abs(plant.step(state, 0.002, s0, s1) - interval)) <= 1e-12 * np.max(
+        np.abs(interval))
+    other = ((0.5, -1.0, 0.0), (0.498, -1.0, 0.0))
+    interval = plant.simulate([0.0, 0.002], *zip(s0, s1), x0=state,
+                              scheduling=tuple(zip(*other))).state
+    assert np.max(np.abs(plant.step(state, 0.002, s0, s1, other) - interval)) <= 1e-12 * np.max(
+        np.abs(interval))
+
+
 def test_the_magnus_step_is_of_order_four():
     # one interval with a steep law, fixed sub-steps: halving them divides the error by ~16
     # (a step without the commutator would give ~4, a frozen frequency ~2)

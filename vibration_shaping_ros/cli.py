@@ -24,6 +24,7 @@ COMMANDS = {
     'identify': 'modes of each joint from a recording of its free vibration',
     'tune': 'identify the modes of a running system and apply them',
     'identification-benchmark': 'accuracy of identify on synthetic free decays',
+    'scheduling-benchmark': 'settle time of the methods on modes that change with the pose',
     'jtc-points': 'what a joint_trajectory_controller executes: uniform vs exact points',
 }
 """Subcommand -> one-line help; the module of that name in tools/ ('-' read '_') implements it."""

@@ -11,8 +11,9 @@ smallest worst settle time wins (ties: the shorter move). Candidates are visited
 duration and dropped once their duration reaches the best worst case found so far. Every
 candidate holds every limit, so the winner does too.
 
-After the motion the scheduling joint is taken to rest (the plant then stays at the final
-pose's frequencies).
+Another scheduling joint is followed until `scheduling_end` (s; the motion rests at its goal
+meanwhile, scheduled_axis.Held), then taken to rest (the plant then stays at the final pose's
+frequencies).
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ from .auto import AutoPlanner, band_factors
 from .limits import JointLimits, Mode
 from .metrics import settle_time
 from .schedule import FrequencySchedule
-from .scheduled_axis import ScheduledAxis
+from .scheduled_axis import Held, ScheduledAxis
 from .scheduled_planning import ScheduledPlanner, Scheduling
 from .shaped_motion import ShapedMotion
 
@@ -74,11 +75,12 @@ class ScheduledAutoPlanner:
 
     def __init__(self, limits: JointLimits, modes: Sequence[Mode], schedule: FrequencySchedule,
                  tolerance: float = 1e-4, uncertainty: float = 0.0,
-                 scheduling: Optional[Scheduling] = None) -> None:
+                 scheduling: Optional[Scheduling] = None,
+                 scheduling_end: float = -math.inf) -> None:
         """Check the arguments and build the band's plants."""
         self.limits, self.modes, self.schedule = limits, tuple(modes), schedule
         self.tolerance, self.uncertainty = float(tolerance), float(uncertainty)
-        self.scheduling = scheduling
+        self.scheduling, self.scheduling_end = scheduling, float(scheduling_end)
         schedule.check(self.modes)
         if not (math.isfinite(self.tolerance) and self.tolerance > 0.0):
             raise ValueError(f'tolerance must be finite and > 0, got {tolerance!r}')
@@ -123,7 +125,9 @@ class ScheduledAutoPlanner:
         if self.scheduling is None:
             final = float(motion.goal)
         else:
-            final = float(self.scheduling([motion.end_time])[0][0])
+            held = Held(motion, self.scheduling_end)
+            final = float(self.scheduling([held.end_time])[0][0])
+            motion = held
         worst = 0.0
         for plant in self.plants:
             worst = max(worst, settle_time(plant.along(final, self.scheduling), motion,

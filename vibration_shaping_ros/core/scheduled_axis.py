@@ -326,6 +326,52 @@ class ScheduledAxis:
                                 deflection_rate=states[:, 1::2].sum(axis=1), state=x,
                                 states=states if keep_states else None)
 
+    def step(self, state: np.ndarray, h: float, s0: Tuple[float, float, float],
+             s1: Tuple[float, float, float],
+             scheduling: Optional[Tuple[Tuple[float, float, float],
+                                        Tuple[float, float, float]]] = None) -> np.ndarray:
+        """
+        State after one interval of h s from actuator sample s0 to s1 (p, v, a), as simulate.
+
+        `scheduling`: the scheduling joint's samples at both ends (None: s0 and s1).
+
+        Short steps (h w (1 + 2 z) <= 1/2, no table position crossed) are one sub-step and
+        its halves, all in one batch, accepted by the same step-doubling estimate as
+        `propagators`; the others go through `propagators`.
+        """
+        if self.schedule.is_constant:
+            frozen = self.at(float(self.schedule.positions[0]))
+            return frozen.step(state, h, s0, s1)
+        modal = np.asarray(state, dtype=float).reshape(-1, 2)
+        first, last = (s0, s1) if scheduling is None else scheduling
+        t = np.array([0.0, float(h)])
+        inputs = _hermite_input_map(float(h)) @ np.array(
+            [s0[1], s0[2], s1[0] - s0[0], s1[1], s1[2]], dtype=float)
+        poly = _polynomial(t, *(np.array([first[i], last[i]], dtype=float) for i in range(3)))
+        scale = self._scale(max(abs(s0[2]), abs(s1[2])), modal)
+        low, high = sorted((float(first[0]), float(last[0])))
+        crossed = np.any((self.schedule.positions > low) & (self.schedule.positions < high))
+        prop = None
+        if h * self._rate <= _SPAN and not crossed:
+            centres = np.array([0.5, 0.25, 0.75])
+            widths = np.array([1.0, 0.5, 0.5])
+            gauss = np.concatenate([centres - _GAUSS * widths, centres + _GAUSS * widths])
+            m = self._matrices(np.full(6, float(h)), _horner(poly[0], gauss))
+            w = widths[:, None, None, None]
+            m1, m2 = m[:3], m[3:]
+            factors = _exponential(0.5 * w * (m1 + m2)
+                                   + _COMMUTATOR * w * w * (m2 @ m1 - m1 @ m2))
+            fine = factors[2] @ factors[1]
+            change = fine - factors[0]
+            error = (np.abs(change[:, :2, :2]) @ scale[..., None]
+                     + np.abs(change[:, :2, 2:] @ inputs)[..., None])[..., 0] / 15.0
+            if np.all(error <= self.rtol * scale):
+                prop = fine
+        if prop is None:
+            prop = self.propagators(t[1:], inputs[None], poly, scale)[0]
+        return ((prop[:, :2, :2] @ modal[..., None])[..., 0]
+                + prop[:, :2, 2:] @ inputs).reshape(-1)
+
     def end_weights(self, times: ArrayLike, scheduling: Trajectory,
                     acceleration: float) -> np.ndarray:
         """
@@ -412,3 +458,27 @@ class PlantAlong:
             raise ValueError("the state inside an interval needs the scheduling joint's "
                              'samples: only own-position schedules give it')
         return self.plant.state_within(state, h, s0, s1, tau)
+
+
+class Held:
+    """
+    A motion (metrics.Motion) that rests at its goal until `end_time` (s), if that is later.
+
+    For a joint scheduled by another whose motion ends later: the simulation then covers the
+    time-varying plant until the scheduling joint rests too.
+    """
+
+    def __init__(self, motion, end_time: float) -> None:
+        """Wrap `motion`; its own end when `end_time` is earlier."""
+        self.motion = motion
+        self.start_time, self.goal = motion.start_time, motion.goal
+        self.start_position = motion.start_position
+        self.end_time = max(float(motion.end_time), float(end_time))
+
+    def evaluate(self, times: ArrayLike) -> np.ndarray:
+        """Rows position, velocity, acceleration, jerk at absolute times (s)."""
+        return self.motion.evaluate(times)
+
+    def event_times(self) -> np.ndarray:
+        """Instants (s) where a derivative may jump: the motion's, and the hold's end."""
+        return np.append(self.motion.event_times(), self.end_time)

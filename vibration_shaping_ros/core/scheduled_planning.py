@@ -192,7 +192,7 @@ class ScheduledPlanner:
         return motion.derivatives(times, 3)
 
     def move_range(self, start: float, goal: float, start_time: float,
-                    where: str) -> Tuple[float, float]:
+                   where: str) -> Tuple[float, float]:
         """Return the scheduling positions (low, high) of `where` in the move (`range`: all)."""
         if self.scheduling is None:
             points = {'start': (start, start), 'end': (goal, goal),

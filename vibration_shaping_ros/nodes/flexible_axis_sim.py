@@ -29,6 +29,12 @@ two points the actuator follows what a joint_trajectory_controller interpolates:
 Every joint's plant (core FlexibleAxis, from its modes or from its mass chain) is simulated
 exactly for that motion: the core's exact step (FlexibleAxis.step_matrices, the one the core
 StreamingSimulator takes), for all the joints at once (PlantBank); only rounding errors remain.
+A joint whose modes follow a frequency schedule (joints.<name>.frequency_scale_*: the
+frequencies move with its own or another joint's position) is a core ScheduledAxis, stepped
+by its time-varying integrator (ScheduledAxis.step: error at most SIM_RTOL of the state scale
+per step, parameters.py) along the simulated actuator positions of the scheduling joint; each
+such step costs about 0.4 ms (one batch of three Magnus exponentials), against microseconds
+for the exact steps.
 Each step ends at a setpoint or at an output instant; its length is an exact difference of
 integer nanoseconds. A step of a new length costs one matrix exponential (about 0.1 ms here):
 a jittered 500 Hz stream and a 1 kHz output need two per setpoint, a stream on the output grid
@@ -90,7 +96,7 @@ if 'OPENBLAS_NUM_THREADS' not in os.environ:
     # Before numpy loads (true for the executable): BLAS threads make the many small matrix
     # exponentials of this node up to ten times slower on a small, shared machine.
     os.environ['OPENBLAS_NUM_THREADS'] = '1'
-from typing import Deque, Dict, List, NamedTuple, Optional, Sequence, Tuple
+from typing import Deque, Dict, List, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from rclpy.node import Node
@@ -99,6 +105,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from vibration_shaping_ros.core.flexible_axis import FlexibleAxis
 from vibration_shaping_ros.core.hermite import COEFFICIENTS, CUBIC, LINEAR, QUINTIC
+from vibration_shaping_ros.core.schedule import FrequencySchedule
+from vibration_shaping_ros.core.scheduled_axis import ScheduledAxis
 from vibration_shaping_ros.nodes.parameters import (
     declare_sim_parameters,
     ParameterError,
@@ -123,6 +131,9 @@ MAX_ABS_VALUE = 1e9
 
 _NS = 1_000_000_000
 _FUSED_CACHE = 16  # step lengths whose fused step matrix is kept
+
+Plant = Union[FlexibleAxis, ScheduledAxis]
+"""A joint's plant: time-invariant, or with modes following a frequency schedule."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -217,8 +228,18 @@ class PlantBank:
     all the joints instead of one per joint (setpoint stamps jitter: most steps are distinct).
     """
 
-    def __init__(self, plants: Sequence[Optional[FlexibleAxis]]) -> None:
+    def __init__(self, plants: Sequence[Optional[Plant]],
+                 scheduling: Optional[Sequence[int]] = None) -> None:
+        """
+        Lay out the plants; `scheduling[j]` is the joint whose position schedules joint j's.
+
+        A ScheduledAxis takes its base modes' rows in the block-diagonal system (the same
+        state layout) and is stepped on its own after each fused step.
+        """
         self._plants = list(plants)
+        self._scheduling = list(range(len(self._plants)) if scheduling is None else scheduling)
+        self._scheduled = [joint for joint, plant in enumerate(self._plants)
+                           if isinstance(plant, ScheduledAxis)]
         count = len(self._plants)
         sizes = [0 if plant is None else plant.order for plant in self._plants]
         offsets = np.cumsum([0] + sizes)
@@ -241,6 +262,8 @@ class PlantBank:
         for joint, plant in enumerate(self._plants):
             if plant is None:
                 continue
+            if isinstance(plant, ScheduledAxis):
+                plant = plant.at(float(plant.schedule.positions[0]))
             rows = self._slices[joint]
             a[rows, rows] = plant.a
             self._b[rows] = plant.b
@@ -251,7 +274,12 @@ class PlantBank:
         self._axis = FlexibleAxis(a, self._b, self._c.sum(axis=0), self._c_rate.sum(axis=0))
 
     @property
-    def plants(self) -> List[Optional[FlexibleAxis]]:
+    def scheduling(self) -> List[int]:
+        """Return the joint whose position schedules each joint's modes (its own if none)."""
+        return list(self._scheduling)
+
+    @property
+    def plants(self) -> List[Optional[Plant]]:
         """Return the plant of each joint (None for a rigid joint)."""
         return list(self._plants)
 
@@ -279,7 +307,15 @@ class PlantBank:
         n = len(self._x)
         z[:n] = self._x
         z[n:] = np.concatenate([s0.v, s0.a, s1.p - s0.p, s1.v, s1.a])
+        before = self._x
         self._x = fused @ z
+        for joint in self._scheduled:
+            rows, other = self._slices[joint], self._scheduling[joint]
+            self._x[rows] = self._plants[joint].step(
+                before[rows], h, (s0.p[joint], s0.v[joint], s0.a[joint]),
+                (s1.p[joint], s1.v[joint], s1.a[joint]),
+                ((s0.p[other], s0.v[other], s0.a[other]),
+                 (s1.p[other], s1.v[other], s1.a[other])))
         if not np.all(np.isfinite(self._x)):
             self._restart_non_finite()
 
@@ -315,14 +351,23 @@ class PlantBank:
         """Return the deflection e and its rate e' of every joint (0 for a rigid joint)."""
         return self._c @ self._x, self._c_rate @ self._x
 
-    def load_accelerations(self, actuator_accelerations: np.ndarray) -> np.ndarray:
+    def load_accelerations(self, actuator_accelerations: np.ndarray,
+                           positions: np.ndarray) -> np.ndarray:
         """
         Return each joint's load acceleration q1'' = q0'' + e'' (exact, core FlexibleAxis).
 
-        `actuator_accelerations` is q0'' of every joint at the instant of the current state.
+        `actuator_accelerations` and `positions` are q0'' and q0 of every joint at the
+        instant of the current state (a scheduled joint's e'' uses the modes there).
         """
-        return (actuator_accelerations * (1.0 + self._feedthrough)
-                + self._c_acceleration @ self._x)
+        result = (actuator_accelerations * (1.0 + self._feedthrough)
+                  + self._c_acceleration @ self._x)
+        for joint in self._scheduled:
+            plant = self._plants[joint]
+            frozen = plant.at(float(positions[self._scheduling[joint]]))
+            rows = self._slices[joint]
+            result[joint] = actuator_accelerations[joint] + frozen.deflection_acceleration(
+                self._x[rows], actuator_accelerations[joint])
+        return result
 
 
 class Output(NamedTuple):
@@ -344,11 +389,12 @@ class PlantStream:
     exact difference of two of them. See the module docstring for the policy.
     """
 
-    def __init__(self, plants: Sequence[Optional[FlexibleAxis]], period_ns: int, delay_ns: int,
+    def __init__(self, plants: Sequence[Optional[Plant]], period_ns: int, delay_ns: int,
                  gap_ns: int, max_burst: int = MAX_BURST,
-                 max_backlog_ns: int = int(MAX_BACKLOG_S * _NS)) -> None:
+                 max_backlog_ns: int = int(MAX_BACKLOG_S * _NS),
+                 scheduling: Optional[Sequence[int]] = None) -> None:
         self._n = len(plants)
-        self._bank = PlantBank(plants)
+        self._bank = PlantBank(plants, scheduling)
         self._period = int(period_ns)
         self._delay = int(delay_ns)
         self._gap = int(gap_ns)
@@ -366,11 +412,18 @@ class PlantStream:
 
     # ---- configuration ----------------------------------------------------------------------
 
-    def set_plant(self, joint: int, plant: Optional[FlexibleAxis]) -> None:
-        """Simulate `joint` with `plant` from now on, undeflected (None: a rigid joint)."""
+    def set_plant(self, joint: int, plant: Optional[Plant],
+                  scheduling: Optional[int] = None) -> None:
+        """
+        Simulate `joint` with `plant` from now on, undeflected (None: a rigid joint).
+
+        `scheduling`: the joint whose position schedules its modes (None: its own).
+        """
         plants = self._bank.plants
         plants[joint] = plant
-        bank = PlantBank(plants)
+        order = self._bank.scheduling
+        order[joint] = joint if scheduling is None else scheduling
+        bank = PlantBank(plants, order)
         for other in range(self._n):
             if other != joint and plants[other] is not None:
                 bank.set_state(other, self._bank.state(other))
@@ -485,7 +538,7 @@ class PlantStream:
         deflections, rates = self._bank.deflections()
         sample = self._sample
         return Output(time_ns, sample.p.copy(), sample.v.copy(), deflections, rates,
-                      self._bank.load_accelerations(sample.a))
+                      self._bank.load_accelerations(sample.a, sample.p))
 
     def _grid_floor(self, time_ns: int) -> int:
         return (time_ns // self._period) * self._period
@@ -631,7 +684,9 @@ class FlexibleAxisSim(Node):
         self._stream = PlantStream([config.plants[name] for name in names],
                                    period_ns=max(1, round(_NS / config.rate_hz)),
                                    delay_ns=round(config.delay_s * _NS),
-                                   gap_ns=round(config.gap_timeout_s * _NS))
+                                   gap_ns=round(config.gap_timeout_s * _NS),
+                                   scheduling=[self._scheduling(config, joint)
+                                               for joint in range(len(names))])
         self.drops: Dict[str, int] = {}
         self.setpoints_accepted = 0
         self._rests = self._resets = self._skipped = 0
@@ -668,13 +723,21 @@ class FlexibleAxisSim(Node):
 
     # ---- parameters -------------------------------------------------------------------------
 
+    def _scheduling(self, config: SimConfig, joint: int) -> int:
+        """Index of the joint whose position schedules `joint`'s modes (its own if none)."""
+        schedule = config.joints[joint].schedule
+        if schedule is None or schedule.joint is None:
+            return joint
+        return self._names.index(schedule.joint)
+
     def _apply_config(self, config: SimConfig) -> None:
         changed = []
         for joint, name in enumerate(self._names):
             old, new = self._config, config
             if (old.joints[joint].modes != new.joints[joint].modes
-                    or old.chains.get(name) != new.chains.get(name)):
-                self._stream.set_plant(joint, new.plants[name])
+                    or old.chains.get(name) != new.chains.get(name)
+                    or _table(old.joints[joint].schedule) != _table(new.joints[joint].schedule)):
+                self._stream.set_plant(joint, new.plants[name], self._scheduling(config, joint))
                 changed.append(name)
         self._config = config
         if changed:
@@ -753,6 +816,14 @@ class FlexibleAxisSim(Node):
         self._joint_state_pub.publish(actuator)
         self._load_pub.publish(load)
         self._acceleration_pub.publish(acceleration)
+
+
+def _table(schedule: Optional[FrequencySchedule]) -> Optional[tuple]:
+    """Return the comparable contents of a frequency schedule (None stays None)."""
+    if schedule is None:
+        return None
+    dampings = None if schedule.dampings is None else schedule.dampings.tolist()
+    return (schedule.positions.tolist(), schedule.factors.tolist(), dampings, schedule.joint)
 
 
 def main(args: Optional[Sequence[str]] = None) -> int:

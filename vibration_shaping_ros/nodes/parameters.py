@@ -3,7 +3,7 @@ ROS parameters <-> core objects, shared by the trajectory_generator and flexible
 
 The joint description (the same for both nodes, usually in a ``/**`` YAML section)::
 
-    joint_names: [shoulder_pan, elbow]
+    joint_names: [shoulder, elbow]
     joints:
       elbow:
         frequencies_hz: [6.0, 17.5]     # parallel arrays: one entry per mode
@@ -13,6 +13,17 @@ The joint description (the same for both nodes, usually in a ``/**`` YAML sectio
         max_jerk: 40.0
         min_position: -2.5              # optional
         max_position: 2.5               # optional
+      shoulder:
+        frequencies_hz: [2.5]
+        # optional frequency schedule: at each position of the scheduling joint (here the
+        # elbow; '' or absent: the joint's own position) a factor on every mode's frequency
+        # (or one per mode, row-major: P x K values), piecewise linear, clamped beyond the
+        # end points; frequency_scale_dampings (optional, P or P x K values) the same for
+        # the damping ratios
+        frequency_scale_joint: elbow
+        frequency_scale_positions: [-2.5, 0.0, 2.5]
+        frequency_scale_factors: [0.7, 1.0, 0.7]
+        ...
 
 The modes, limits and methods are checked by the core constructors (Mode, JointLimits,
 MotionPlanner), which raise ValueError with a message; this module checks what only a node has
@@ -39,10 +50,13 @@ from rclpy.parameter import Parameter
 
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import PROFILES
+from vibration_shaping_ros.core.schedule import FrequencySchedule
 from vibration_shaping_ros.core.shapers import SHAPER_NAMES
 
 #: Per-joint parameter suffixes (``joints.<name>.<suffix>``).
 MODE_KEYS = ('frequencies_hz', 'damping_ratios')
+SCHEDULE_KEYS = ('frequency_scale_positions', 'frequency_scale_factors',
+                 'frequency_scale_dampings', 'frequency_scale_joint')
 LIMIT_KEYS = ('max_velocity', 'max_acceleration', 'max_jerk')
 BOUND_KEYS = ('min_position', 'max_position')
 
@@ -81,6 +95,7 @@ class JointConfig:
     name: str
     modes: Tuple[Mode, ...]
     limits: Optional[JointLimits] = None
+    schedule: Optional[FrequencySchedule] = None  # None: the modes do not change
 
 
 @dataclass(frozen=True)
@@ -174,6 +189,22 @@ def declare_joint_parameters(node: Node, with_limits: bool = True) -> List[str]:
                              f'Damping ratios of the modes of joint {joint}, parallel to '
                              'frequencies_hz (default: zeros)',
                              'each in [0, 1); same length as frequencies_hz'))
+        for key, text, constraints in (
+                ('frequency_scale_positions', 'Positions of the scheduling joint (its unit) '
+                 'of the frequency schedule of joint', 'strictly increasing; empty: no '
+                 'schedule'),
+                ('frequency_scale_factors', 'Frequency factors of the schedule of joint',
+                 'each > 0; one per position (every mode) or positions x modes, row-major; '
+                 'the modes stay in increasing order of frequency'),
+                ('frequency_scale_dampings', 'Damping ratios of the schedule of joint',
+                 'each in [0, 1); empty (the modes keep theirs), one per position or '
+                 'positions x modes, row-major')):
+            _declare(node, joint_parameter(joint, key), Parameter.Type.DOUBLE_ARRAY,
+                     _descriptor(Parameter.Type.DOUBLE_ARRAY, f'{text} {joint}', constraints))
+        _declare(node, joint_parameter(joint, 'frequency_scale_joint'), Parameter.Type.STRING,
+                 _descriptor(Parameter.Type.STRING, f'Joint whose position schedules the '
+                             f'frequencies of joint {joint}', "one of joint_names; '' (the "
+                             "default): the joint's own position"), default='')
         if not with_limits:
             continue
         for key, text in (('max_velocity', 'Velocity limit (unit/s)'),
@@ -246,7 +277,7 @@ def parameter_values(node: Node, names: Iterable[str]) -> Dict[str, Any]:
 
 def joint_parameter_names(names: Sequence[str], with_limits: bool = True) -> List[str]:
     """Return every per-joint parameter name for `names`."""
-    keys = MODE_KEYS + (LIMIT_KEYS + BOUND_KEYS if with_limits else ())
+    keys = MODE_KEYS + SCHEDULE_KEYS + (LIMIT_KEYS + BOUND_KEYS if with_limits else ())
     return [joint_parameter(joint, key) for joint in names for key in keys]
 
 
@@ -300,6 +331,55 @@ def _modes(values: Mapping[str, Any], joint: str) -> Tuple[Mode, ...]:
     return tuple(Mode(f, z) for f, z in zip(frequencies, dampings))
 
 
+def _schedule(values: Mapping[str, Any], joint: str, modes: Sequence[Mode],
+              names: Sequence[str]) -> Optional[FrequencySchedule]:
+    """Return `joint`'s frequency schedule (core FrequencySchedule), None when not given."""
+    name = {key: joint_parameter(joint, key) for key in SCHEDULE_KEYS}
+    positions = list(values.get(name['frequency_scale_positions']) or [])
+    factors = list(values.get(name['frequency_scale_factors']) or [])
+    dampings = list(values.get(name['frequency_scale_dampings']) or [])
+    scheduling = str(values.get(name['frequency_scale_joint']) or '')
+    if not positions:
+        for key, given in (('frequency_scale_factors', factors),
+                           ('frequency_scale_dampings', dampings)):
+            if given:
+                raise ParameterError(name[key], f'needs {name["frequency_scale_positions"]}')
+        return None
+    if not modes:
+        raise ParameterError(name['frequency_scale_positions'], 'a schedule needs modes '
+                             f'({joint_parameter(joint, "frequencies_hz")})')
+    if scheduling and scheduling not in names:
+        raise ParameterError(name['frequency_scale_joint'],
+                             f'{scheduling!r} is not in joint_names')
+    if scheduling == joint:
+        scheduling = ''
+
+    def rows(key: str, array: List[float]) -> List[List[float]]:
+        count = len(positions)
+        if len(array) == count:
+            return [[x] for x in array]
+        if len(array) == count * len(modes):
+            return [array[i * len(modes):(i + 1) * len(modes)] for i in range(count)]
+        raise ParameterError(name[key], f'has {len(array)} entries: give one per position '
+                                        f'({count}) or positions x modes ({count} x '
+                                        f'{len(modes)}), row-major')
+
+    table = rows('frequency_scale_factors', factors)
+    zetas = rows('frequency_scale_dampings', dampings) if dampings else None
+    try:
+        schedule = FrequencySchedule(positions, table, zetas, scheduling or None)
+    except ValueError as error:
+        text = str(error)
+        key = ('frequency_scale_positions' if 'positions' in text else
+               'frequency_scale_dampings' if 'damping' in text else 'frequency_scale_factors')
+        raise ParameterError(name[key], text) from None
+    try:
+        schedule.check(modes)
+    except ValueError as error:
+        raise ParameterError(name['frequency_scale_factors'], str(error)) from None
+    return schedule
+
+
 def _limits(values: Mapping[str, Any], joint: str) -> JointLimits:
     kwargs = {key: _required(values, joint_parameter(joint, key)) for key in LIMIT_KEYS}
     kwargs.update({key: values.get(joint_parameter(joint, key)) for key in BOUND_KEYS})
@@ -318,9 +398,13 @@ def joints_from_values(values: Mapping[str, Any],
     """Build the joint description from parameter values; raises ParameterError."""
     names = [str(name) for name in (values.get('joint_names') or [])]
     _check_joint_names(names)
-    return tuple(JointConfig(name=joint, modes=_modes(values, joint),
-                             limits=_limits(values, joint) if with_limits else None)
-                 for joint in names)
+    joints = []
+    for joint in names:
+        modes = _modes(values, joint)
+        joints.append(JointConfig(name=joint, modes=modes,
+                                  limits=_limits(values, joint) if with_limits else None,
+                                  schedule=_schedule(values, joint, modes, names)))
+    return tuple(joints)
 
 
 def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
@@ -463,6 +547,8 @@ DEFAULT_SIM_GAP_TIMEOUT_S = 0.5
 DEFAULT_MEASUREMENT_NOISE = 0.0
 DEFAULT_ACCELERATION_NOISE = 0.0
 DEFAULT_NOISE_SEED = 0
+SIM_RTOL = 1e-8
+"""Local error bound of the simulator's scheduled joints (core/scheduled_axis.py rtol)."""
 
 
 @dataclass(frozen=True)
@@ -473,7 +559,7 @@ class SimConfig:
     rate_hz: float
     delay_s: float
     gap_timeout_s: float
-    plants: Mapping[str, Any]  # joint name -> core FlexibleAxis, None for a rigid joint
+    plants: Mapping[str, Any]  # joint name -> core FlexibleAxis or ScheduledAxis, None: rigid
     chains: Mapping[str, Optional[Tuple[Tuple[float, ...], ...]]]  # name -> (m, k, d) or None
     measurement_noise: float = DEFAULT_MEASUREMENT_NOISE  # std of e (joint unit)
     acceleration_noise: float = DEFAULT_ACCELERATION_NOISE  # std of q1'' (joint unit/s^2)
@@ -491,7 +577,8 @@ class SimConfig:
             modes = ', '.join(f'{mode.frequency_hz:.4g} Hz z={mode.damping:.3g}'
                               for mode in joint.modes) or 'rigid'
             source = 'mass chain: ' if self.chains.get(joint.name) else ''
-            parts.append(f'{joint.name}: {source}{modes}')
+            scheduled = f' ({joint.schedule.describe()})' if joint.schedule else ''
+            parts.append(f'{joint.name}: {source}{modes}{scheduled}')
         noise = ''
         if self.measurement_noise or self.acceleration_noise:
             noise = (f' measurement_noise={self.measurement_noise:g} acceleration_noise='
@@ -568,10 +655,17 @@ def _chain(values: Mapping[str, Any], joint: str) -> Optional[Tuple[Tuple[float,
 
 
 def _plant(values: Mapping[str, Any], joint: JointConfig) -> Tuple[Any, Optional[tuple]]:
-    """(core FlexibleAxis or None for a rigid joint, chain or None) of one joint."""
+    """(core FlexibleAxis, ScheduledAxis or None for a rigid joint, chain or None) of a joint."""
     from vibration_shaping_ros.core.flexible_axis import FlexibleAxis
+    from vibration_shaping_ros.core.scheduled_axis import ScheduledAxis
 
     chain = _chain(values, joint.name)
+    if joint.schedule is not None:
+        if chain is not None:
+            raise ParameterError(joint_parameter(joint.name, 'frequency_scale_positions'),
+                                 'a schedule scales modes, not a mass chain (give '
+                                 'frequencies_hz instead of masses)')
+        return ScheduledAxis(joint.modes, joint.schedule, rtol=SIM_RTOL), None
     if chain is None:
         if not joint.modes:
             return None, None
@@ -615,7 +709,7 @@ def sim_config_from_values(values: Mapping[str, Any]) -> SimConfig:
         plants[joint.name] = plant
         chains[joint.name] = chain
         modes = joint.modes if chain is None else tuple(plant.modes)
-        described.append(JointConfig(name=joint.name, modes=modes))
+        described.append(JointConfig(name=joint.name, modes=modes, schedule=joint.schedule))
     seed = values.get('noise_seed')
     seed = DEFAULT_NOISE_SEED if seed is None else seed
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:

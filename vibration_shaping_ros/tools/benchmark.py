@@ -99,9 +99,8 @@ def default_cases_path() -> Path:
     return config_path(CASES_FILE)
 
 
-def load_cases(path: Optional[str] = None) -> CaseList:
-    """Read a case list (YAML, or JSON for a '.json' file); ValueError if unreadable or bad."""
-    path = Path(path) if path else default_cases_path()
+def read_case_file(path: Path) -> Dict[str, object]:
+    """Read a case file (YAML, or JSON for '.json') with a list of `cases`; ValueError if bad."""
     try:
         text = path.read_text()
     except OSError as error:
@@ -123,6 +122,13 @@ def load_cases(path: Optional[str] = None) -> CaseList:
             raise ValueError(f'{path}: {" ".join(str(error).split())}') from None
     if not isinstance(data, dict) or not isinstance(data.get('cases'), list):
         raise ValueError(f'{path}: expected a mapping with a list of cases')
+    return data
+
+
+def load_cases(path: Optional[str] = None) -> CaseList:
+    """Read a case list (YAML, or JSON for a '.json' file); ValueError if unreadable or bad."""
+    path = Path(path) if path else default_cases_path()
+    data = read_case_file(path)
     tolerance = float(data.get('tolerance', 1e-4))
     uncertainty = float(data.get('uncertainty', 0.1))
     if not 0.0 <= uncertainty < 0.5:
