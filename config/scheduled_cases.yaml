@@ -12,7 +12,7 @@
 # time-varying plant; it is reported as a ratio to the duration of ruckig's time-optimal move
 # with the same limits.
 #
-# The frequency changes over the positions swept, (max f / min f - 1), cover 5 to 82 %;
+# The frequency changes over the positions swept, (max f / min f - 1), cover 3 to 67 %;
 # the cases are monotone (cranes, arms) and not (gantries: the mode dips mid-span, so start
 # and end may be close while the middle is far; arm-7 peaks in the middle).
 tolerance: 1.0e-4

@@ -38,7 +38,7 @@ def test_cli_figures(tmp_path):
 
 def test_every_figure_is_registered():
     assert set(figures.FIGURES) == {'fig3', 'fig4', 'fig5', 'fig6', 'fig8', 'sensitivity',
-                                    'deflection'}
+                                    'deflection', 'scheduled'}
 
 
 @pytest.mark.parametrize('damping, percent', [(0.05, 4.29), (0.1, 7.41), (0.2, 11.27)])

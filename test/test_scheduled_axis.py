@@ -167,7 +167,7 @@ def test_one_step_is_the_simulation_of_one_interval(rtol):
 
 def test_the_magnus_step_is_of_order_four():
     # one interval with a steep law, fixed sub-steps: halving them divides the error by ~16
-    # (a step without the commutator would give ~4, a frozen frequency ~2)
+    # (without the commutator the method is of order 2: ~4)
     plant = ScheduledAxis((Mode(4.0, 0.05),), FrequencySchedule([0.0, 1.0], [1.0, 0.3]))
     h = np.array([0.2])
     poly = np.array([[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]])          # s from 0 to 1 in the step

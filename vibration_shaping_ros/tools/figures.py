@@ -16,6 +16,7 @@ PNG files, drawn headless with matplotlib's Agg renderer (no pyplot, no display 
 | fig8          | residual vs damping: jerk-limited and damped-jerk (E convention)     |
 | sensitivity   | residual V(f/f0) of every shaper and of the smoothing filters        |
 | deflection    | one realistic move: deflection of ruckig against the shaped methods  |
+| scheduled     | a mode falling 40 % over the move: fixed ZVD against edge-wise shaping |
 """
 from __future__ import annotations
 
@@ -35,6 +36,10 @@ from ..core.iir_filters import InverseModelFilter, NotchFilter
 from ..core.limits import JointLimits, Mode
 from ..core.methods import MotionPlanner
 from ..core.metrics import residual_percent, settle_time, simulate_motion
+from ..core.schedule import FrequencySchedule
+from ..core.scheduled_auto import ScheduledAutoPlanner
+from ..core.scheduled_axis import ScheduledAxis
+from ..core.scheduled_planning import ScheduledPlanner
 from ..core.shapers import SHAPERS, zv
 from ..core.smoothing import SmoothingFilter
 
@@ -320,9 +325,58 @@ def figure_deflection(mode: Mode = Mode(3.2, 0.04),
     return figure
 
 
+def figure_scheduled(mode: Mode = Mode(2.5, 0.02),
+                     limits: JointLimits = JointLimits(1.2, 3.0, 30.0),
+                     distance: float = 1.5, fall: float = 0.4,
+                     tolerance: float = 1e-4) -> Figure:
+    """One move whose mode falls `fall` over it: the fixed ZVDs against edge-wise shaping."""
+    schedule = FrequencySchedule([0.0, distance], [1.0, 1.0 - fall])
+    plant = ScheduledAxis((mode,), schedule)
+    motions = [(method, ScheduledPlanner(method, limits, (mode,), schedule).plan(0.0, distance))
+               for method in ('ruckig+zvd@start', 'ruckig+zvd@end', 'ruckig+2hump_ei@range',
+                              'ruckig+zv@edges')]
+    motions.append(('auto', ScheduledAutoPlanner(limits, (mode,), schedule, tolerance)
+                    .plan(0.0, distance)))
+    figure, axes = _new_figure(2, 1, f'A mode falling {100 * fall:g} % over the move: '
+                                     f'{mode.frequency_hz:g} Hz at 0, '
+                                     f'{mode.frequency_hz * (1 - fall):g} Hz at {distance:g} '
+                                     f'rad (zeta {mode.damping:g}; v {limits.max_velocity:g},'
+                                     f' a {limits.max_acceleration:g}, j {limits.max_jerk:g})',
+                               size=(11.0, 7.5))
+    horizon = 6.0
+    top, bottom = axes[0, 0], axes[1, 0]
+    for index, (label, motion) in enumerate(motions):
+        along = plant.along(motion.goal)
+        response = simulate_motion(along, motion, t_after=horizon - motion.end_time)
+        settle = settle_time(along, motion, tolerance)
+        top.plot(response.times, 1e3 * response.deflection, color=f'C{index}',
+                 label=f'{label}: settles at {settle:.3f} s')
+        if settle <= horizon:
+            top.axvline(settle, color=f'C{index}', linewidth=0.8, linestyle=':')
+        times = np.linspace(0.0, horizon, 1201)
+        positions = motion.evaluate(times)[0]
+        bottom.plot(times, mode.frequency_hz * schedule.factor_at(positions)[:, 0],
+                    color=f'C{index}', label=label)
+    top.axhspan(-1e3 * tolerance, 1e3 * tolerance, color='grey', alpha=0.3,
+                label=f'tolerance +-{1e3 * tolerance:g} mrad')
+    top.set_yscale('symlog', linthresh=1e3 * tolerance)
+    top.set_ylabel('deflection e (mrad, linear within the tolerance)')
+    top.set_title('time-varying plant (the frequency follows the actuator position)',
+                  fontsize='medium')
+    top.legend(fontsize='x-small', ncol=2, loc='upper right')
+    bottom.set_ylabel('mode frequency along the move (Hz)')
+    bottom.legend(fontsize='x-small', loc='upper right')
+    for axis in (top, bottom):
+        axis.set_xlim(0.0, horizon)
+        axis.set_xlabel('time t (s)')
+        axis.grid(True, alpha=0.3)
+    return figure
+
+
 FIGURES: Dict[str, Callable[[], Figure]] = {
     'fig3': figure_3, 'fig4': figure_4, 'fig5': figure_5, 'fig6': figure_6,
     'fig8': figure_8, 'sensitivity': figure_sensitivity, 'deflection': figure_deflection,
+    'scheduled': figure_scheduled,
 }
 """Figure names (file stems) and the functions that draw them."""
 
