@@ -281,6 +281,22 @@ def figure_sensitivity(design: Mode = Mode(1.0, 0.1), vtol: float = 0.05) -> Fig
 
 
 # ------------------------------------------------------------------ one realistic move
+def _deflections(axis, curves: Sequence[Tuple[str, object, object]], horizon: float,
+                 tolerance: float) -> None:
+    """Plot each (label, motion, plant)'s deflection up to `horizon` (s), its settle time."""
+    for index, (label, motion, plant) in enumerate(curves):
+        response = simulate_motion(plant, motion, t_after=horizon - motion.end_time)
+        settle = settle_time(plant, motion, tolerance)
+        axis.plot(response.times, 1e3 * response.deflection, color=f'C{index}',
+                  label=f'{label}: settles at {settle:.3f} s')
+        if settle <= horizon:
+            axis.axvline(settle, color=f'C{index}', linewidth=0.8, linestyle=':')
+    axis.axhspan(-1e3 * tolerance, 1e3 * tolerance, color='grey', alpha=0.3,
+                 label=f'tolerance +-{1e3 * tolerance:g} mrad')
+    axis.set_yscale('symlog', linthresh=1e3 * tolerance)
+    axis.set_ylabel('deflection e (mrad, linear within the tolerance)')
+
+
 def figure_deflection(mode: Mode = Mode(3.2, 0.04),
                       limits: JointLimits = JointLimits(1.5, 4.0, 40.0),
                       distance: float = 1.0, tolerance: float = 1e-4,
@@ -304,19 +320,10 @@ def figure_deflection(mode: Mode = Mode(3.2, 0.04),
     for row, factor in enumerate((1.0, 1.0 - error)):
         axis = axes[row, 0]
         plant = FlexibleAxis.from_modes([mode.scaled(factor)])
-        for index, (label, motion) in enumerate(motions):
-            response = simulate_motion(plant, motion, t_after=horizon - motion.end_time)
-            settle = settle_time(plant, motion, tolerance)
-            axis.plot(response.times, 1e3 * response.deflection, color=f'C{index}',
-                      label=f'{label}: settles at {settle:.3f} s')
-            if settle <= horizon:
-                axis.axvline(settle, color=f'C{index}', linewidth=0.8, linestyle=':')
-        axis.axhspan(-1e3 * tolerance, 1e3 * tolerance, color='grey', alpha=0.3,
-                     label=f'tolerance +-{1e3 * tolerance:g} mrad')
+        _deflections(axis, [(label, motion, plant) for label, motion in motions], horizon,
+                     tolerance)
         axis.set_xlim(0.0, horizon)
-        axis.set_yscale('symlog', linthresh=1e3 * tolerance)
         axis.set_xlabel('time t (s)')
-        axis.set_ylabel('deflection e (mrad, linear within the tolerance)')
         plant_text = 'plant = model' if factor == 1.0 else \
             f'plant frequency {100 * (factor - 1):+g} % off the model'
         axis.set_title(plant_text, fontsize='medium')
@@ -345,22 +352,13 @@ def figure_scheduled(mode: Mode = Mode(2.5, 0.02),
                                size=(11.0, 7.5))
     horizon = 6.0
     top, bottom = axes[0, 0], axes[1, 0]
+    _deflections(top, [(label, motion, plant.along(motion.goal)) for label, motion in motions],
+                 horizon, tolerance)
+    times = np.linspace(0.0, horizon, 1201)
     for index, (label, motion) in enumerate(motions):
-        along = plant.along(motion.goal)
-        response = simulate_motion(along, motion, t_after=horizon - motion.end_time)
-        settle = settle_time(along, motion, tolerance)
-        top.plot(response.times, 1e3 * response.deflection, color=f'C{index}',
-                 label=f'{label}: settles at {settle:.3f} s')
-        if settle <= horizon:
-            top.axvline(settle, color=f'C{index}', linewidth=0.8, linestyle=':')
-        times = np.linspace(0.0, horizon, 1201)
         positions = motion.evaluate(times)[0]
         bottom.plot(times, mode.frequency_hz * schedule.factor_at(positions)[:, 0],
                     color=f'C{index}', label=label)
-    top.axhspan(-1e3 * tolerance, 1e3 * tolerance, color='grey', alpha=0.3,
-                label=f'tolerance +-{1e3 * tolerance:g} mrad')
-    top.set_yscale('symlog', linthresh=1e3 * tolerance)
-    top.set_ylabel('deflection e (mrad, linear within the tolerance)')
     top.set_title('time-varying plant (the frequency follows the actuator position)',
                   fontsize='medium')
     top.legend(fontsize='x-small', ncol=2, loc='upper right')
