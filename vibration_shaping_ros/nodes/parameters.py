@@ -15,11 +15,11 @@ The joint description (the same for both nodes, usually in a ``/**`` YAML sectio
         max_position: 2.5               # optional
       shoulder:
         frequencies_hz: [2.5]
-        # optional frequency schedule: at each position of the scheduling joint (here the
-        # elbow; '' or absent: the joint's own position) a factor on every mode's frequency
-        # (or one per mode, row-major: P x K values), piecewise linear, clamped beyond the
-        # end points; frequency_scale_dampings (optional, P or P x K values) the same for
-        # the damping ratios
+        # optional frequency schedule (simulator only): at each position of the scheduling
+        # joint (here the elbow; '' or absent: the joint's own position) a factor on every
+        # mode's frequency (or one per mode, row-major: P x K values), piecewise linear,
+        # clamped beyond the end points; frequency_scale_dampings (optional, P or P x K
+        # values) the same for the damping ratios
         frequency_scale_joint: elbow
         frequency_scale_positions: [-2.5, 0.0, 2.5]
         frequency_scale_factors: [0.7, 1.0, 0.7]
@@ -189,22 +189,6 @@ def declare_joint_parameters(node: Node, with_limits: bool = True) -> List[str]:
                              f'Damping ratios of the modes of joint {joint}, parallel to '
                              'frequencies_hz (default: zeros)',
                              'each in [0, 1); same length as frequencies_hz'))
-        for key, text, constraints in (
-                ('frequency_scale_positions', 'Positions of the scheduling joint (its unit) '
-                 'of the frequency schedule of joint', 'strictly increasing; empty: no '
-                 'schedule'),
-                ('frequency_scale_factors', 'Frequency factors of the schedule of joint',
-                 'each > 0; one per position (every mode) or positions x modes, row-major; '
-                 'the modes stay in increasing order of frequency'),
-                ('frequency_scale_dampings', 'Damping ratios of the schedule of joint',
-                 'each in [0, 1); empty (the modes keep theirs), one per position or '
-                 'positions x modes, row-major')):
-            _declare(node, joint_parameter(joint, key), Parameter.Type.DOUBLE_ARRAY,
-                     _descriptor(Parameter.Type.DOUBLE_ARRAY, f'{text} {joint}', constraints))
-        _declare(node, joint_parameter(joint, 'frequency_scale_joint'), Parameter.Type.STRING,
-                 _descriptor(Parameter.Type.STRING, f'Joint whose position schedules the '
-                             f'frequencies of joint {joint}', "one of joint_names; '' (the "
-                             "default): the joint's own position"), default='')
         if not with_limits:
             continue
         for key, text in (('max_velocity', 'Velocity limit (unit/s)'),
@@ -276,8 +260,8 @@ def parameter_values(node: Node, names: Iterable[str]) -> Dict[str, Any]:
 
 
 def joint_parameter_names(names: Sequence[str], with_limits: bool = True) -> List[str]:
-    """Return every per-joint parameter name for `names`."""
-    keys = MODE_KEYS + SCHEDULE_KEYS + (LIMIT_KEYS + BOUND_KEYS if with_limits else ())
+    """Return every per-joint parameter name for `names` (the schedule's: simulator only)."""
+    keys = MODE_KEYS + (LIMIT_KEYS + BOUND_KEYS if with_limits else SCHEDULE_KEYS)
     return [joint_parameter(joint, key) for joint in names for key in keys]
 
 
@@ -587,10 +571,35 @@ class SimConfig:
                 f'gap_timeout_s={self.gap_timeout_s:g}{noise} [{"; ".join(parts)}]')
 
 
+def declare_schedule_parameters(node: Node, joint: str) -> None:
+    """
+    Declare ``joints.<joint>.frequency_scale_*``: the joint's optional frequency schedule.
+
+    The simulator declares them; the generator does not (it plans on the modes as given),
+    so its parameters stay all set (the get_parameters service fails on an unset one).
+    """
+    for key, text, constraints in (
+            ('frequency_scale_positions', 'Positions of the scheduling joint (its unit) of the '
+             'frequency schedule of joint', 'strictly increasing; empty: no schedule'),
+            ('frequency_scale_factors', 'Frequency factors of the schedule of joint',
+             'each > 0; one per position (every mode) or positions x modes, row-major; the '
+             'modes stay in increasing order of frequency'),
+            ('frequency_scale_dampings', 'Damping ratios of the schedule of joint',
+             'each in [0, 1); empty (the modes keep theirs), one per position or positions x '
+             'modes, row-major')):
+        _declare(node, joint_parameter(joint, key), Parameter.Type.DOUBLE_ARRAY,
+                 _descriptor(Parameter.Type.DOUBLE_ARRAY, f'{text} {joint}', constraints))
+    _declare(node, joint_parameter(joint, 'frequency_scale_joint'), Parameter.Type.STRING,
+             _descriptor(Parameter.Type.STRING, f'Joint whose position schedules the '
+                         f'frequencies of joint {joint}', "one of joint_names; '' (the "
+                         "default): the joint's own position"), default='')
+
+
 def declare_sim_parameters(node: Node) -> List[str]:
     """Declare every parameter of the flexible-axis simulator; return the joint names."""
     names = declare_joint_parameters(node, with_limits=False)
     for joint in names:
+        declare_schedule_parameters(node, joint)
         for key, text in (('masses', 'Masses m_1..m_n of the chain after the actuator '
                                      '(eq. 1; kg or kg m^2); if given they replace the modes'),
                           ('stiffnesses', 'Stiffnesses k_1..k_n, k_i between mass i-1 and i '
