@@ -289,6 +289,19 @@ def test_planned_trajectory_is_the_motion_as_the_controller_interpolates_it():
     assert len(reply.relative_error) == 4 and reply.relative_error[0] <= 1e-7
 
 
+def test_a_planned_motion_started_later_is_not_decoded_again():
+    """The stream delays motions from rest: the build reuses the planned motion's data."""
+    worker, plans = service()
+    reply = worker.handle(request(1, holds(plans), {'a': 1.4}, now=0.0))
+    planned = reply.motions['a']
+    later = planned.delayed(0.0123)
+    motion = worker._motion(later.ref)
+    assert motion.start_time == planned.start_time + 0.0123
+    assert all(row is not None for row in motion.sampler._rows)  # shared, not recomputed
+    times = np.linspace(0.0, motion.end_time + 0.1, 301)
+    np.testing.assert_array_equal(motion.evaluate(times), decode(later.ref).evaluate(times))
+
+
 def test_the_planner_process_imports_no_rclpy(tmp_path):
     """What the child runs: plan and build, in a fresh interpreter, and rclpy is not loaded."""
     script = tmp_path / 'probe.py'

@@ -276,15 +276,27 @@ class PlanningService:
         return Ready(setup.generation, os.getpid())
 
     def _motion(self, ref: MotionRef) -> ShapedMotion:
-        """Decode `ref`, or take it from the cache of decoded motions."""
+        """
+        Decode `ref`, or take it from the cache of decoded (and planned) motions.
+
+        A motion planned here and started later by the stream (a delay) is the cached one
+        delayed: it shares the Taylor data its table was computed from, which a build of
+        ~/planned_trajectory would otherwise compute again.
+        """
         motion = self._decoded.get(ref)
         if motion is None:
-            motion = self._decoded[ref] = decode(ref)
-            if len(self._decoded) > DECODED_CACHE:
-                self._decoded.popitem(last=False)
+            planned = self._decoded.get(MotionRef(ref.payload)) if ref.delay else None
+            motion = planned.delayed(ref.delay) if planned is not None else decode(ref)
+            self._keep(ref, motion)
         else:
             self._decoded.move_to_end(ref)
         return motion
+
+    def _keep(self, ref: MotionRef, motion: ShapedMotion) -> None:
+        """Cache `motion` as the decoding of `ref` (the oldest entries leave first)."""
+        self._decoded[ref] = motion
+        if len(self._decoded) > DECODED_CACHE:
+            self._decoded.popitem(last=False)
 
     def plan(self, request: PlanRequest) -> PlanReply:
         """
@@ -376,6 +388,8 @@ class PlanningService:
                                    synchronized([motions[name] for name in together])))
             planned = {name: PlannedMotion.of(motion, name in fresh)
                        for name, motion in motions.items()}
+            for name, motion in motions.items():
+                self._keep(planned[name].ref, motion)
         except Exception:  # a bug must not end the planner: the stream reports it
             return PlanReply(request.serial, error=traceback.format_exc(),
                              seconds=time.perf_counter() - began)
