@@ -97,18 +97,21 @@ def interpolate(times: ArrayLike, positions: ArrayLike, velocities: Optional[Arr
     out = np.zeros((orders, len(at), positions.shape[1]))
     segment = np.searchsorted(times, at, side='right') - 1
     inside = (segment >= 0) & (segment < len(times) - 1)
-    k = segment[inside]
-    if len(k):
-        h = (times[k + 1] - times[k])[:, None]
-        c = interpolant(degree, positions[k + 1] - positions[k], v[k], a[k], v[k + 1],
-                        a[k + 1], h)  # (m, joints, 6)
-        c[..., 0] = positions[k]
+    if len(times) > 1 and inside.any():
+        # every segment's polynomial once (segments, joints, 6), then each instant's own
+        c = interpolant(degree, positions[1:] - positions[:-1], v[:-1], a[:-1], v[1:], a[1:],
+                        np.diff(times)[:, None])
+        c[..., 0] = positions[:-1]
+        k = segment[inside]
         u = (at[inside] - times[k])[:, None]
         for order in range(orders):
-            powers = np.arange(order, 6)
-            factors = np.array([math.perm(int(n), order) for n in powers], dtype=float)
-            out[order, inside] = np.sum(c[..., order:] * factors
-                                        * u[..., None] ** (powers - order), axis=-1)
+            # Horner on the order-th derivative's coefficients
+            chosen = c[k, :, order:] * np.array([math.perm(n, order) for n in range(order, 6)],
+                                                dtype=float)
+            value = chosen[..., -1]
+            for index in range(chosen.shape[-1] - 2, -1, -1):
+                value = value * u + chosen[..., index]
+            out[order, inside] = value
     for mask, index in ((segment < 0, 0), (segment >= len(times) - 1, len(times) - 1)):
         out[0, mask] = positions[index]
         if orders > 1:

@@ -68,7 +68,7 @@ RESTART_PAUSE_MAX_S = 8.0
 STOP_TIMEOUT_S = 3.0  # the child has this long to exit once its socket is closed
 START_TIMEOUT_S = 60.0  # how long a Setup may take (imports after a start, auto's designs)
 DECODED_CACHE = 256  # decoded motions kept by the planner process
-PATH_SAMPLES = 2001  # instants of a built trajectory its path deviation is measured at
+PATH_SAMPLES = 16  # instants per segment of a built trajectory its path deviation is taken at
 
 
 # ---------------------------------------------------------------------------------------------
@@ -226,7 +226,7 @@ class BuildReply:
     the motion (position relative to the range of motion, velocity, acceleration and jerk to
     their limits; largest over the joints), `path_deviation` the largest joint-space distance
     (joint units) of that interpolation from the straight line between the first and the last
-    point (PATH_SAMPLES instants and the points).
+    point (the points and PATH_SAMPLES instants per segment between them).
     """
 
     serial: int
@@ -438,8 +438,10 @@ class PlanningService:
             data = encode_joint_trajectory(request.stamp_ns, setup.joint_names,
                                            points.offsets_ns, points.positions,
                                            points.velocities, points.accelerations)
-            instants = np.union1d(points.times, np.linspace(points.times[0], points.times[-1],
-                                                            PATH_SAMPLES))
+            # PATH_SAMPLES instants per segment between points, and the points
+            fractions = np.linspace(0.0, 1.0, PATH_SAMPLES + 1)[:-1]
+            instants = np.append((points.times[:-1, None] + np.diff(points.times)[:, None]
+                                  * fractions).ravel(), points.times[-1])
             path = interpolate(points.times, points.positions, points.velocities,
                                points.accelerations, instants, orders=1)[0]
             deviation = distance_from_line(path, points.positions[0], points.positions[-1])
