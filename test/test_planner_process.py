@@ -199,6 +199,14 @@ def test_a_trajectory_batch_is_the_cores_shaped_trajectory():
                             expected.transition_duration)
     for name, motion in zip(NAMES, expected.motions):
         assert same_motion(reply.motions[name].motion, motion) and reply.motions[name].from_rest
+    # a later goal replans a shaped joint like any motion: continuous where it takes over
+    later = worker.handle(request(4, {'a': reply.motions['a']}, {'a': 0.2}, now=0.4,
+                                  replan_at=0.42))
+    assert not later.failed and not later.motions['a'].from_rest
+    new, old = later.motions['a'].motion, reply.motions['a'].motion
+    np.testing.assert_allclose(new.evaluate([new.valid_from])[:3],
+                               old.evaluate([new.valid_from])[:3], rtol=0, atol=1e-9)
+    assert new.goal == 0.2 and not new.limit_violations(new.valid_from)
     # moving joints, and chains of too many impulses, are refused with the reason
     moving = dict(bases, a=reply.motions['a'])
     refused = worker.handle(PlanRequest(2, 3, 0.5, 0.5, tuple(
