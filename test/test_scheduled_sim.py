@@ -84,3 +84,21 @@ def test_stream_follows_the_schedule_of_another_joint():
     difference = (load_rate[2:] - load_rate[:-2]) / 2e-3
     acceleration = np.array([out.load_accelerations for out in outputs])[1:-1]
     assert np.max(np.abs(difference - acceleration)) <= 1e-3 * np.max(np.abs(acceleration))
+
+
+def test_the_example_arm_with_a_scheduled_shoulder(rclpy_context):
+    """config/scheduled_arm.yaml after small_arm.yaml: shoulder_lift follows the elbow."""
+    from node_harness import CONFIG
+    from vibration_shaping_ros.nodes.flexible_axis_sim import FlexibleAxisSim
+
+    node = FlexibleAxisSim(context=rclpy_context, cli_args=[
+        '--ros-args', '--params-file', str(CONFIG), '--params-file',
+        str(CONFIG.parent / 'scheduled_arm.yaml')])
+    try:
+        plant = node.config.plants['shoulder_lift']
+        assert isinstance(plant, ScheduledAxis) and plant.schedule.joint == 'elbow'
+        assert plant.schedule.factors.tolist() == [[0.7, 1.0], [1.0, 1.0], [0.7, 1.0]]
+        assert node.config.plants['elbow'].__class__.__name__ == 'FlexibleAxis'
+    finally:
+        node.destroy_node()
+
