@@ -101,4 +101,3 @@ def test_the_example_arm_with_a_scheduled_shoulder(rclpy_context):
         assert node.config.plants['elbow'].__class__.__name__ == 'FlexibleAxis'
     finally:
         node.destroy_node()
-
