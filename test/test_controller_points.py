@@ -38,10 +38,9 @@ from vibration_shaping_ros.core.controller_points import (controller_points, Con
 from vibration_shaping_ros.core.hermite import CUBIC, interpolant, interpolate, PEANO, QUINTIC
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner, PROFILES
-from vibration_shaping_ros.core.shaped_motion import (evaluate_schedule, LIMIT_TOLERANCE,
-                                                      synchronized)
+from vibration_shaping_ros.core.shaped_motion import evaluate_schedule, LIMIT_TOLERANCE
 from vibration_shaping_ros.core.shapers import SHAPER_NAMES
-from vibration_shaping_ros.core.synchronization import phase_planned, SYNCHRONIZATIONS
+from vibration_shaping_ros.core.synchronization import planned_together, SYNCHRONIZATIONS
 
 POSITION_TARGET = 1e-7  # of each joint's range of motion
 PHASE_SHAPERS = ('none', 'zv')  # the arm's five modes: few enough impulses for phase
@@ -232,12 +231,7 @@ def arm_motions(draw, profiles=PROFILES + ('auto',), shapers=SHAPER_NAMES):
     positions = [st.one_of(st.just(0.0), st.floats(limits.min_position, limits.max_position)
                            .filter(lambda g: abs(g) > 1e-6)) for limits, _ in ARM]
     targets = [draw(goals) for goals in positions]
-    if synchronization == 'phase':
-        motions = phase_planned(planners, [0.0] * len(planners), targets, 0.0)
-    else:
-        motions = [planner.plan(0.0, goal, 0.0) for planner, goal in zip(planners, targets)]
-    if synchronization == 'time':
-        motions = synchronized(motions)
+    motions = planned_together(planners, [0.0] * len(planners), targets, 0.0, synchronization)
     schedules = []
     replan = draw(st.floats(0.0, 1.5))
     starts = [0.0]
@@ -358,6 +352,7 @@ def test_interpolate_samples_like_the_controller(fields):
     theirs = np.array([controller.sample(stamp + int(k)) for k in instants], dtype=float)
     theirs = theirs.transpose(1, 0, 2)  # (3, n, joints)
     scale = np.max(np.abs(theirs), axis=1, keepdims=True)
+    scale[scale == 0.0] = 1.0  # (a line's accelerations: zero in both)
     np.testing.assert_allclose(ours / scale, theirs / scale, rtol=0, atol=1e-9)
 
 

@@ -30,10 +30,12 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .controller_points import ControllerPoints
+from .hermite import interpolate
 from .limits import JointLimits, Mode
 from .methods import MotionPlanner
 from .reference import PiecewiseReference
-from .shaped_motion import ShapedMotion
+from .shaped_motion import ShapedMotion, synchronized
 from .trajectory_shaping import chain_modes
 
 SYNCHRONIZATIONS = ('none', 'time', 'phase')
@@ -143,6 +145,24 @@ def phase_planned(planners: Sequence[MotionPlanner], starts: Sequence[float],
             for own, start, goal, ratio in zip(planners, starts, goals, ratios)]
 
 
+def planned_together(planners: Sequence[MotionPlanner], starts: Sequence[float],
+                     goals: Sequence[float], start_time: float, synchronization: str
+                     ) -> List[ShapedMotion]:
+    """
+    Plan the joints from rest at `starts` to `goals`, synchronised as `synchronization` says.
+
+    'none': each with its own planner; 'time': those stretched to end together
+    (shaped_motion.synchronized); 'phase': phase_planned. Raises ValueError for another value.
+    """
+    if synchronization not in SYNCHRONIZATIONS:
+        raise ValueError(f'unknown synchronization {synchronization!r}')
+    if synchronization == 'phase':
+        return phase_planned(planners, starts, goals, start_time)
+    motions = [planner.plan(start, goal, start_time)
+               for planner, start, goal in zip(planners, starts, goals)]
+    return synchronized(motions) if synchronization == 'time' else motions
+
+
 def _ratio(motion: ShapedMotion, lead: ShapedMotion) -> Optional[float]:
     """Return r with motion = o + r lead (same breaks and chain), else None."""
     a, b = motion.reference, lead.reference
@@ -214,6 +234,23 @@ def distance_from_line(positions: np.ndarray, start: np.ndarray, goal: np.ndarra
     s = np.clip((positions - start) @ direction / length, 0.0, 1.0)
     nearest = start + s[:, None] * direction
     return float(np.max(np.linalg.norm(positions - nearest, axis=1), initial=0.0))
+
+
+def points_path_deviation(points: ControllerPoints, per_segment: int = 16) -> float:
+    """
+    Return the largest distance of the controller's interpolation of `points` from its chord.
+
+    The chord is the segment from the first point's positions to the last one's; the
+    interpolation (hermite.interpolate) is taken at the points and `per_segment` instants
+    per segment between them.
+    """
+    fractions = np.linspace(0.0, 1.0, per_segment + 1)[:-1]
+    times = points.times
+    instants = np.append((times[:-1, None] + np.diff(times)[:, None] * fractions).ravel(),
+                         times[-1])
+    path = interpolate(times, points.positions, points.velocities, points.accelerations,
+                       instants, orders=1)[0]
+    return distance_from_line(path, points.positions[0], points.positions[-1])
 
 
 def path_deviation(motions: Sequence[ShapedMotion], starts: Sequence[float],

@@ -46,15 +46,13 @@ import time
 import traceback
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
-import numpy as np
-
 from vibration_shaping_ros.core.controller_points import controller_points
-from vibration_shaping_ros.core.hermite import interpolate
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.sampler import SampleTable
 from vibration_shaping_ros.core.shaped_motion import ShapedMotion, synchronized
-from vibration_shaping_ros.core.synchronization import (check_phase, distance_from_line,
-                                                        phase_planned, phase_replanned)
+from vibration_shaping_ros.core.synchronization import (check_phase, phase_planned,
+                                                        phase_replanned,
+                                                        points_path_deviation)
 from vibration_shaping_ros.core.trajectory_shaping import (JointModel, JointTrajectory,
                                                            shape_trajectory, ShapedTrajectory)
 from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory
@@ -190,9 +188,10 @@ class PlanReply:
     again; `rejected`: why the batch was refused (a plan from rest failed: nothing planned);
     `error`: an internal error (traceback), nothing planned. `synchronization`: how the
     batch's joints were planned together ('none', 'time' or 'phase'; `note` says why a phase
-    batch fell back to time). `shaped`: for a batch with a trajectory, (its time scale, the
-    largest joint-space distance of the shaped path from the input's, the joining transition's
-    duration) (trajectory_shaping.ShapedTrajectory).
+    batch fell back to time; 'trajectory' for a batch that follows a given trajectory).
+    `shaped`: for a batch with a trajectory, (its time scale, the largest joint-space distance
+    of the shaped path from the input's, the joining transition's duration)
+    (trajectory_shaping.ShapedTrajectory).
     """
 
     serial: int
@@ -438,13 +437,7 @@ class PlanningService:
             data = encode_joint_trajectory(request.stamp_ns, setup.joint_names,
                                            points.offsets_ns, points.positions,
                                            points.velocities, points.accelerations)
-            # PATH_SAMPLES instants per segment between points, and the points
-            fractions = np.linspace(0.0, 1.0, PATH_SAMPLES + 1)[:-1]
-            instants = np.append((points.times[:-1, None] + np.diff(points.times)[:, None]
-                                  * fractions).ravel(), points.times[-1])
-            path = interpolate(points.times, points.positions, points.velocities,
-                               points.accelerations, instants, orders=1)[0]
-            deviation = distance_from_line(path, points.positions[0], points.positions[-1])
+            deviation = points_path_deviation(points, PATH_SAMPLES)
         except Exception:
             return BuildReply(request.serial, error=traceback.format_exc(),
                               seconds=time.perf_counter() - began)

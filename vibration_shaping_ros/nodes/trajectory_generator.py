@@ -65,7 +65,7 @@ below a nanosecond. Published stamps are the clock's own readings.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import gc
 import math
 import sys
@@ -80,6 +80,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from vibration_shaping_ros.core.hermite import CUBIC, QUINTIC
 from vibration_shaping_ros.core.trajectory_shaping import JointTrajectory as TrajectoryInput
 from vibration_shaping_ros.core.trajectory_shaping import validate_trajectory
 from vibration_shaping_ros.nodes.parameters import (
@@ -243,9 +244,8 @@ class TrajectoryGenerator(Node):
         self._planned_wanted: Optional[float] = None  # monotonic instant a plan became wanted
         self._build_in_flight = False
         self._last_synchronization = ''  # how the last batch was synchronised
-        # the last ~/planned_trajectory published: its points, interpolation degree and bound
-        # and its path's largest distance from the straight line between its ends
-        self._planned_points: Tuple[int, int, Tuple[float, ...], float] = (0, 0, (), 0.0)
+        # the last ~/planned_trajectory published (its figures; its bytes are let go)
+        self._planned_reply = BuildReply(0)
 
         self._encoder = SetpointEncoder(self._names)
         self._setpoint_pub = self.create_publisher(JointTrajectory, 'joint_trajectory', 10)
@@ -660,8 +660,7 @@ class TrajectoryGenerator(Node):
             if publish:
                 self._planned_wanted = None if not self._planned_due else monotonic()
             if publish:
-                self._planned_points = (reply.points, reply.degree, reply.relative_error,
-                                        reply.path_deviation)
+                self._planned_reply = replace(reply, data=None)
                 self._diagnostics_due = True
         if reply.error is not None:
             self.get_logger().error(f'building ~/planned_trajectory failed:\n{reply.error}')
@@ -728,7 +727,7 @@ class TrajectoryGenerator(Node):
             planned_duration, planned_end = self._planned_duration, self._planned_end
             lookahead = self._lookahead
             planning, round_trip = self._planning_s, self._round_trip_s
-            points, degree, relative_error, deviation = self._planned_points
+            built = self._planned_reply
             synchronization, shaped = self._last_synchronization, self._shaped
         state = planner.state
         status = DiagnosticStatus()
@@ -750,7 +749,7 @@ class TrajectoryGenerator(Node):
             ('shaper', config.shaper),
             ('synchronization', config.synchronization),
             ('last_synchronization', synchronization),
-            ('path_deviation', f'{deviation:.3g}'),
+            ('path_deviation', f'{built.path_deviation:.3g}'),
             ('trajectory_time_scale', '' if shaped is None else f'{shaped[0]:.6g}'),
             ('trajectory_path_deviation', '' if shaped is None else f'{shaped[1]:.3g}'),
             ('rate_hz', f'{config.rate_hz:g}'),
@@ -770,11 +769,11 @@ class TrajectoryGenerator(Node):
             ('planner_last_fault', planner.last_fault or ''),
             ('planning_s', f'{planning:.6f}'),
             ('planner_round_trip_s', f'{round_trip:.6f}'),
-            ('planned_points', str(points)),
-            ('planned_interpolation', {5: 'quintic', 3: 'cubic'}.get(degree, '')),
+            ('planned_points', str(built.points)),
+            ('planned_interpolation', {QUINTIC: 'quintic', CUBIC: 'cubic'}.get(built.degree, '')),
             ('planned_error_bound', ', '.join(
                 f'{name} {value:.1e}' for name, value in zip(
-                    ('position', 'velocity', 'acceleration', 'jerk'), relative_error))),
+                    ('position', 'velocity', 'acceleration', 'jerk'), built.relative_error))),
         ]
         values += [(f'planner.{name}', joint_planner.describe())
                    for name, joint_planner in config.planners.items()]

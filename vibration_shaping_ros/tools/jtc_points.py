@@ -39,8 +39,8 @@ from ..core.hermite import interpolant
 from ..core.limits import JointLimits, Mode
 from ..core.methods import MotionPlanner
 from ..core.reference import derivatives_at
-from ..core.shaped_motion import evaluate_schedule, ShapedMotion, synchronized
-from ..core.synchronization import phase_planned, SYNCHRONIZATIONS
+from ..core.shaped_motion import evaluate_schedule, ShapedMotion
+from ..core.synchronization import planned_together, SYNCHRONIZATIONS
 
 RATE_HZ = 500.0
 """Rate of the uniform points (the example arm's rate_hz)."""
@@ -89,12 +89,7 @@ def schedules_of(arm: Arm, method: str, synchronization: str, replan: bool
         planners = [AutoPlanner(limits, modes) for _, limits, modes in arm]
     else:
         planners = [MotionPlanner.from_method(method, limits, modes) for _, limits, modes in arm]
-    if synchronization == 'phase':
-        motions = phase_planned(planners, [0.0] * len(arm), GOALS, 0.0)
-    else:
-        motions = [planner.plan(0.0, goal, 0.0) for planner, goal in zip(planners, GOALS)]
-    if synchronization == 'time':
-        motions = synchronized(motions)
+    motions = planned_together(planners, [0.0] * len(arm), GOALS, 0.0, synchronization)
     schedules = [[motion] for motion in motions]
     if replan:
         instant, goals = REPLAN

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import Dict, List, TextIO
+from typing import Dict, List, Sequence, TextIO
 
 import numpy as np
 
@@ -25,26 +25,28 @@ from .tables import text_table
 from ..core.flexible_axis import FlexibleAxis
 from ..core.methods import MotionPlanner
 from ..core.metrics import residual_amplitude
-from ..core.shaped_motion import ShapedMotion, synchronized
-from ..core.synchronization import path_deviation, phase_modes, phase_planned
+from ..core.shaped_motion import ShapedMotion
+from ..core.synchronization import (path_deviation, phase_modes, planned_together,
+                                    SYNCHRONIZATIONS)
 
 DEFAULT_METHOD = 'damped_jerk+zv'
 
 
-def plan_ways(arm: Arm, method: str) -> Dict[str, List[ShapedMotion]]:
+Ways = Dict[str, List[ShapedMotion]]
+"""The arm's motions by synchronisation."""
+
+
+def plan_ways(planners: Sequence[MotionPlanner]) -> Ways:
     """Return the arm's motions to GOALS from rest at 0, for each synchronisation."""
-    planners = [MotionPlanner.from_method(method, limits, modes) for _, limits, modes in arm]
-    alone = [planner.plan(0.0, goal, 0.0) for planner, goal in zip(planners, GOALS)]
-    return {'none': alone, 'time': synchronized(alone),
-            'phase': phase_planned(planners, [0.0] * len(arm), GOALS, 0.0)}
+    return {way: planned_together(planners, [0.0] * len(planners), GOALS, 0.0, way)
+            for way in SYNCHRONIZATIONS}
 
 
-def measure(arm: Arm, method: str) -> List[Dict[str, object]]:
+def measure(arm: Arm, planners: Sequence[MotionPlanner], ways: Ways) -> List[Dict[str, object]]:
     """One row per synchronisation: duration, path deviation and residuals (see the module)."""
-    planners = [MotionPlanner.from_method(method, limits, modes) for _, limits, modes in arm]
     every = [FlexibleAxis.from_modes([mode]) for mode in phase_modes(planners)]
     rows = []
-    for way, motions in plan_ways(arm, method).items():
+    for way, motions in ways.items():
         own = max(residual_amplitude(FlexibleAxis.from_modes(modes), motion)
                   for (_, _, modes), motion in zip(arm, motions))
         cross = max(residual_amplitude(axis, motion) for axis in every for motion in motions)
@@ -55,7 +57,7 @@ def measure(arm: Arm, method: str) -> List[Dict[str, object]]:
     return rows
 
 
-def plot(arm: Arm, method: str, path: str) -> None:
+def plot(arm: Arm, method: str, ways: Ways, path: str) -> None:
     """Draw the joint-space path of the two joints that move farthest, for each way."""
     from matplotlib.figure import Figure
 
@@ -64,7 +66,7 @@ def plot(arm: Arm, method: str, path: str) -> None:
     axes = figure.add_subplot()
     axes.plot([0.0, GOALS[first]], [0.0, GOALS[second]], color='0.6', lw=4, alpha=0.5,
               label='straight line')
-    for way, motions in plan_ways(arm, method).items():
+    for way, motions in ways.items():
         end = max(motion.end_time for motion in motions)
         times = np.linspace(0.0, end, 2001)
         axes.plot(motions[first].evaluate(times, 1)[0], motions[second].evaluate(times, 1)[0],
@@ -89,7 +91,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_command(args: argparse.Namespace, out: TextIO) -> None:
     """Run `synchronization`: none, time and phase on the arm's goal."""
     arm = load_arm(args.params)
-    rows = measure(arm, args.method)
+    planners = [MotionPlanner.from_method(args.method, limits, modes)
+                for _, limits, modes in arm]
+    ways = plan_ways(planners)
+    rows = measure(arm, planners, ways)
     if args.json:
         json.dump(rows, out, indent=1)
         out.write('\n')
@@ -103,4 +108,4 @@ def run_command(args: argparse.Namespace, out: TextIO) -> None:
               f'{row["path_deviation"]:.2e}', f'{row["residual_own_modes"]:.2e}',
               f'{row["residual_every_mode"]:.2e}'] for row in rows]))
     if args.plot:
-        plot(arm, args.method, args.plot)
+        plot(arm, args.method, ways, args.plot)
