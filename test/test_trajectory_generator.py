@@ -580,7 +580,9 @@ def test_phase_goals_move_on_the_straight_line_and_replans_stay_on_it(harness):
     assert max(ends) - min(ends) < 1e-9
     assert harness.wait_for(lambda: harness.last_stamp_time() > max(ends) + 0.05,
                             timeout=max(ends) - node._now() + 10.0)
-    rows = [row for row in _stream(harness, since=start) if row[0] <= max(ends)]
+    # (through the end: the last setpoint, stamped after it, rests at the new goals)
+    rows = _stream(harness, since=start)
+    assert rows[-1][0] > max(ends)
     positions = np.array([row[1] for row in rows])
     progress = positions[:, 0] / goals[0]  # from 0 (the start of every joint) along the line
     np.testing.assert_allclose(positions, progress[:, None] * np.array(goals), rtol=0,
