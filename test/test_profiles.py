@@ -46,7 +46,8 @@ from scipy import integrate, signal
 
 from vibration_shaping_ros.core import methods
 from vibration_shaping_ros.core.limits import JointLimits, Mode
-from vibration_shaping_ros.core.reference import polynomial_reference, ruckig_reference
+from vibration_shaping_ros.core.reference import (polynomial_reference, ruckig_reference,
+                                                  trapezoid_pieces)
 from vibration_shaping_ros.core.shaped_motion import (LIMIT_TOLERANCE, ReferencePlanner,
                                                       ShapedMotion)
 from vibration_shaping_ros.core.smoothing import SmoothingFilter
@@ -326,6 +327,35 @@ def test_ruckig_reference_equals_ruckig_at_time(state, goal, limits):
         np.testing.assert_allclose(actual[order], expected[order], rtol=0,
                                    atol=1e-9 * scale[order])
     assert reference.evaluate(reference.end_time + 1.0) == goal
+
+
+@pytest.mark.parametrize('distance, velocity, acceleration', [
+    (1.0, 0.77, 2.9), (-1.0, 0.77, 2.9),      # with cruise
+    (0.05, 0.77, 2.9), (-0.05, 0.77, 2.9),    # triangle
+    (0.77 ** 2 / 2.9, 0.77, 2.9),             # at the boundary: the cruise vanishes
+    (3.0, 2.0, 1.0), (1e-6, 3.0, 12.0), (5.0, 0.1, 40.0)])
+def test_trapezoid_pieces_equal_ruckig_without_jerk_limit(distance, velocity, acceleration):
+    # The closed form the jerk tuning uses, against an independent ruckig call (jerk = inf).
+    start, begin = 0.4, 7.5
+    breaks, rows = trapezoid_pieces(start, start + distance, velocity, acceleration, begin)
+    trajectory = ruckig_trajectory((start, 0.0, 0.0), start + distance, velocity,
+                                   acceleration, math.inf)
+    assert breaks[0] == begin
+    assert breaks[-1] - begin == pytest.approx(trajectory.duration, rel=1e-12, abs=1e-15)
+    assert np.all(np.diff(breaks) > 0.0)
+    assert len(rows) == len(breaks) - 1
+    # position, velocity and acceleration inside every piece: ruckig's at those instants
+    scale = (max(1.0, abs(distance)), velocity, acceleration)
+    for k, row in enumerate(rows):
+        for fraction in (0.001, 0.5, 0.999):  # (not at a break: ruckig's side there is its own)
+            local = fraction * (breaks[k + 1] - breaks[k])
+            state = (row[0] + row[1] * local + row[2] * local ** 2,
+                     row[1] + 2.0 * row[2] * local, 2.0 * row[2])
+            expected = [x[0] for x in trajectory.at_time(breaks[k] + local - begin)]
+            for order in range(3):
+                assert state[order] == pytest.approx(expected[order], rel=1e-9,
+                                                     abs=1e-9 * scale[order])
+    assert trapezoid_pieces(start, start, velocity, acceleration, begin) is None
 
 
 @pytest.mark.parametrize('distance, limits', [

@@ -26,7 +26,7 @@ import math
 from typing import Optional, Sequence, Tuple
 
 from .limits import JointLimits, Mode
-from .reference import PiecewiseReference, ruckig_pieces
+from .reference import PiecewiseReference, trapezoid_pieces
 from .shaped_motion import (LIMIT_TOLERANCE, ReferencePlanner, ShapedMotion,
                             step_jerk_peak)
 from .shapers import shaper_for_modes, SHAPER_NAMES
@@ -250,12 +250,12 @@ class MotionPlanner:
         Return the exact peak jerk and the duration of the motion at `acceleration`.
 
         The same as the motion's smoothed_step_jerk_peak() and duration, without building
-        it: its reference's breaks and accelerations come from the same ruckig call
-        (ruckig_pieces), the duration adds the span of its filters as ShapedMotion does.
+        it: its reference's breaks and accelerations are those its ReferencePlanner computes
+        (the smoothed profiles' references have no jerk limit: trapezoid_pieces' closed form),
+        the duration adds the span of its filters as ShapedMotion does.
         """
-        planner = self._reference_planner(acceleration)
-        pieces = ruckig_pieces((start, 0.0, 0.0), goal, planner.max_velocity,
-                               planner.max_acceleration, planner.max_jerk, start_time)
+        pieces = trapezoid_pieces(start, goal, self.limits.max_velocity, acceleration,
+                                  start_time)
         span = smoothing.length + self._shaper.duration
         if pieces is None:  # at rest: no acceleration step
             return 0.0, PiecewiseReference.at_rest(goal, start_time).end_time + span - start_time

@@ -272,15 +272,49 @@ def ruckig_pieces(state: State, goal: float, max_velocity: float, max_accelerati
     return (breaks, rows) if rows else None
 
 
+def trapezoid_pieces(start: float, goal: float, max_velocity: float, max_acceleration: float,
+                     start_time: float = 0.0) -> Optional[Tuple[List[float], List[List[float]]]]:
+    """
+    Return the breaks and pieces of the rest-to-rest move without a jerk limit, or None.
+
+    The time-optimal acceleration-limited move in closed form: accelerate at
+    `max_acceleration` to v = min(`max_velocity`, sqrt(d a)), cruise, brake (a triangle when
+    the cruise vanishes). The pieces are ruckig_pieces' (the same move, to rounding) without a
+    ruckig call: the jerk tuning tries many accelerations. None at rest already.
+    """
+    distance = float(goal) - float(start)
+    if abs(distance) < 1e-12:
+        return None
+    acceleration = math.copysign(float(max_acceleration), distance)
+    peak = min(float(max_velocity), math.sqrt(abs(distance) * float(max_acceleration)))
+    ramp = peak / float(max_acceleration)
+    cruise = abs(distance) / peak - ramp
+    velocity = acceleration * ramp
+    ramped = float(start) + 0.5 * velocity * ramp
+    breaks = [start_time, start_time + ramp]
+    rows = [[float(start), 0.0, 0.5 * acceleration, 0.0, 0.0, 0.0]]
+    if cruise > 1e-12:
+        breaks.append(breaks[-1] + cruise)
+        rows.append([ramped, velocity, 0.0, 0.0, 0.0, 0.0])
+        ramped += velocity * cruise
+    breaks.append(breaks[-1] + ramp)
+    rows.append([ramped, velocity, -0.5 * acceleration, 0.0, 0.0, 0.0])
+    return breaks, rows
+
+
 def ruckig_reference(state: State, goal: float, max_velocity: float, max_acceleration: float,
                      max_jerk: float, start_time: float = 0.0) -> PiecewiseReference:
     """
     Plan the time-optimal move from `state` to rest at `goal` (ruckig), stored exactly.
 
-    `max_jerk = inf` plans the acceleration-limited move (piecewise-constant acceleration).
-    Raises RuntimeError if ruckig finds no trajectory.
+    `max_jerk = inf` plans the acceleration-limited move (piecewise-constant acceleration; from
+    rest in closed form, trapezoid_pieces). Raises RuntimeError if ruckig finds no trajectory.
     """
-    pieces = ruckig_pieces(state, goal, max_velocity, max_acceleration, max_jerk, start_time)
+    if math.isinf(max_jerk) and float(state[1]) == 0.0 and float(state[2]) == 0.0:
+        pieces = trapezoid_pieces(state[0], goal, max_velocity, max_acceleration, start_time)
+    else:
+        pieces = ruckig_pieces(state, goal, max_velocity, max_acceleration, max_jerk,
+                               start_time)
     if pieces is None:
         return PiecewiseReference.at_rest(goal, start_time)
     breaks, rows = pieces
