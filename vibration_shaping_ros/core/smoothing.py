@@ -16,7 +16,7 @@ gamma), stable for every s >= 0. Velocity, acceleration and jerk follow from the
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 import math
 from typing import Tuple
 
@@ -65,8 +65,13 @@ class SmoothingFilter:
             raise ValueError(f'smoothing decay must be finite and >= 0, got {self.decay!r}')
 
     @classmethod
+    @lru_cache(maxsize=1024)
     def for_mode(cls, mode: Mode, periods: int = 1, damped: bool = True) -> 'SmoothingFilter':
-        """Tuned to `mode`: length `periods` x the damped period; decay z w if `damped`."""
+        """
+        Tuned to `mode`: length `periods` x the damped period; decay z w if `damped`.
+
+        Cached (the filters are immutable): the jerk tuning tries the same few for every goal.
+        """
         return cls(periods * mode.damped_period, mode.decay_rate if damped else 0.0)
 
     @cached_property
