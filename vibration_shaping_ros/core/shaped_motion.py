@@ -330,36 +330,32 @@ def step_jerk_peak(breaks: Sequence[float], accelerations: Sequence[float],
     `accelerations[k]` holds on [breaks[k], breaks[k + 1]] (zero outside). With steps da_k at
     b_k, the jerk is j(t) = c sum_i A_i sum_k da_k e^{-s (t - t_i - b_k)} over the kernels
     active at t (t_i + b_k <= t < t_i + b_k + T; c, s, T the kernel's height, decay and
-    length): between consecutive kernel starts and ends it is C e^{-s t}, monotone, so its
-    peak is a one-sided limit at one of them. One sweep over those events (sorted), the sum
-    decaying between them, gives every limit: O(events log events), plain floats.
+    length): between consecutive kernel starts and ends it is C e^{-s t}, whose magnitude
+    only decays (s >= 0), so its peak is the value just after one of them. One sweep over
+    those events (sorted), the sum decaying between them, gives every such value:
+    O(events log events), plain floats.
     """
     fade = math.exp(-smoothing.decay * smoothing.length)
-    delays = shaper.times.tolist()
-    amplitudes = shaper.amplitudes.tolist()
+    length = smoothing.length
+    impulses = list(zip(shaper.times.tolist(), shaper.amplitudes.tolist()))
     events = []  # (instant, change of the sum there)
     previous = 0.0
     for index, start in enumerate(breaks):
         acceleration = accelerations[index] if index < len(accelerations) else 0.0
         step, previous = acceleration - previous, acceleration
         if step:
-            end = start + smoothing.length
-            for delay, amplitude in zip(delays, amplitudes):
+            for delay, amplitude in impulses:
                 events.append((start + delay, amplitude * step))
-                events.append((end + delay, -amplitude * step * fade))
-    events.sort(key=lambda event: event[0])
+                events.append((start + length + delay, -amplitude * step * fade))
+    events.sort()
     decay = smoothing.decay
     total = peak = 0.0
     now = events[0][0] if events else 0.0
-    index, count = 0, len(events)
-    while index < count:
-        instant = events[index][0]
-        if decay and total:
-            total *= math.exp(-decay * (instant - now))
-        now = instant
-        peak = max(peak, abs(total))  # the limit from the left
-        while index < count and events[index][0] == instant:
-            total += events[index][1]
-            index += 1
-        peak = max(peak, abs(total))  # from the right
-    return smoothing.height * peak
+    for instant, change in events:
+        if instant != now:  # the value just after the events at `now`, then its decay
+            peak = max(peak, abs(total))
+            if decay:
+                total *= math.exp(-decay * (instant - now))
+            now = instant
+        total += change
+    return smoothing.height * max(peak, abs(total))
