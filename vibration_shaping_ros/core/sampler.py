@@ -177,14 +177,17 @@ class MotionSampler(SampleTable):
     def of(cls, motion: SampledMotion) -> 'MotionSampler':
         """Lay out `motion`'s intervals: its event times, cut so that |s tau| <= 1."""
         decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
-        events = motion.event_times().tolist()
-        starts = []
-        for left, right in zip(events, events[1:]):  # (a few dozen: plain floats are faster)
-            width = right - left
-            cuts = max(1, math.ceil(decay * width / _MAX_DECAY_SPAN))
-            starts += [left + width * within / cuts for within in range(cuts)]
-        ends = starts[1:] + events[-1:]
-        return cls(motion, starts, [0.5 * (start + end) for start, end in zip(starts, ends)])
+        events = np.asarray(motion.event_times(), dtype=float)
+        lefts, widths = events[:-1], np.diff(events)
+        cuts = np.maximum(1, np.ceil(decay * widths / _MAX_DECAY_SPAN)).astype(int)
+        if np.all(cuts == 1):
+            starts = lefts
+        else:  # interval k cut into cuts[k] equal parts (the same float operations as one)
+            within = np.arange(int(cuts.sum())) - np.repeat(np.cumsum(cuts) - cuts, cuts)
+            starts = np.repeat(lefts, cuts) + np.repeat(widths, cuts) * within / np.repeat(
+                cuts, cuts)
+        ends = np.append(starts[1:], events[-1])
+        return cls(motion, starts.tolist(), (0.5 * (starts + ends)).tolist())
 
     def delayed(self, motion: SampledMotion, delay: float) -> 'MotionSampler':
         """Return the sampler of `motion`, this sampler's motion started `delay` s later."""
