@@ -38,6 +38,7 @@ from vibration_shaping_ros.tools.bench import cpu_seconds
 
 PUBLISHER = Path(__file__).resolve().parent / 'goal_storm_publisher.py'
 REFUSING = Path(__file__).resolve().parent / 'refusing_planner.py'
+SLOW = Path(__file__).resolve().parent / 'slow_planner.py'
 STORM_S = 10.0
 GOAL_RATE_HZ = 1000.0
 SEED = 20240611
@@ -332,6 +333,42 @@ def test_failed_replan_is_tried_again(rclpy_context, monkeypatch):
                                 < TIGHT and not any(harness.setpoints[-1].points[0].velocities))
         status, values = harness.last_status()
         assert values['replans_failed'] == '3' and values['last_goal_rejected'] == 'false'
+        assert node._goals_rejected == 0
+    finally:
+        harness.close()
+
+
+def test_planner_duty_holds_back_batches(rclpy_context, monkeypatch, tmp_path):
+    """
+    While goals keep coming, a batch waits after the last one's reply (PLANNER_DUTY).
+
+    The planner process sleeps 20 ms per batch: with PLANNER_DUTY 0.5 the next batch reaches
+    it at least ~20 ms after the reply (at once without the hold-off), and every goal still
+    ends where the last one said.
+    """
+    delay = 0.02
+    log = tmp_path / 'requests.txt'
+    monkeypatch.setattr(trajectory_generator, 'PLANNER_COMMAND',
+                        [sys.executable, str(SLOW), str(delay), str(log)])
+    harness = Harness(rclpy_context)
+    try:
+        node = harness.node
+        harness.send_and_wait(['elbow'], [0.3])  # (the first plan: start-up costs)
+        targets = np.linspace(0.4, 1.0, 40)
+        for target in targets:  # a goal every 2 ms, each replanning the moving joint
+            harness.send(['elbow'], [target])
+            time.sleep(0.002)
+        assert harness.wait_for(
+            lambda: abs(harness.setpoints[-1].points[0].positions[2] - targets[-1]) < TIGHT
+            and not any(harness.setpoints[-1].points[0].velocities), timeout=20.0)
+        times = np.loadtxt(log, ndmin=2)
+        received, replied = times[1:, 0], times[:-1, 1]
+        planning = times[:-1, 1] - times[:-1, 0]
+        assert len(times) >= 4  # batches, fewer than the goals (coalesced)
+        hold = np.minimum(planning * (1.0 / trajectory_generator.PLANNER_DUTY - 1.0),
+                          trajectory_generator.PLANNER_MAX_HOLD)
+        # (the reply's planning time ends a hair before `replied`)
+        assert np.all(received - replied >= hold - 1e-3), (received - replied, hold)
         assert node._goals_rejected == 0
     finally:
         harness.close()

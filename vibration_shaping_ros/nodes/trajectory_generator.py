@@ -47,7 +47,9 @@ filter chain: none).
 
 Goals are coalesced: the goal callback only validates a goal (cheap) and stores it as the
 pending goal of its joints (the latest goal of a joint wins); whatever is pending goes to the
-planner as one batch, the next batch once its reply is in. A replan takes over at an instant a
+planner as one batch, the next batch once its reply is in (and, while goals keep coming, after
+a pause as long as the last batch's planning, PLANNER_DUTY, so that a goal storm does not keep
+the planner busy with plans superseded at once). A replan takes over at an instant a
 little ahead (`lookahead`, about twice the recent round trip to the planner): until then the
 stream samples the previous motion, which the replanned one continues exactly. A plan that is
 ready too late (the stream already sampled its instant) is dropped and its goals are planned
@@ -129,6 +131,13 @@ PLANNER_COMMAND: Optional[Sequence[str]] = None
 #: ~/planned_trajectory is built when no goal waits for the planner, or once it has been
 #: wanted for this long (s) during a stream of goals.
 PLANNED_MAX_DEFER = 0.5
+#: The planner process plans at most this share of the time while goals keep coming: after a
+#: batch that took it t s, the next is sent no sooner than min(t (1 / PLANNER_DUTY - 1),
+#: PLANNER_MAX_HOLD) s after its reply (the tick sends it when due). A goal after a pause is
+#: sent at once; during a goal storm most plans would be superseded within milliseconds, and
+#: planning flat out takes a core from the stream and the rest of the machine.
+PLANNER_DUTY = 0.5
+PLANNER_MAX_HOLD = 0.02  # s: (profile auto's plans take up to seconds)
 
 PLANNED_TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -224,6 +233,7 @@ class TrajectoryGenerator(Node):
         self._ready_pid: Optional[int] = None  # the planner process that said Ready last
         self._last_sample = -math.inf  # the latest instant the stream sampled
         self._lookahead = LOOKAHEAD_INITIAL
+        self._batch_not_before = -math.inf  # monotonic instant the next batch may be sent
 
         self._goals_accepted = 0  # planned (wholly or for the joints no later goal took)
         self._goals_superseded = 0  # valid, but every joint taken by a later goal first
@@ -453,6 +463,8 @@ class TrajectoryGenerator(Node):
         if self._stopping or not planner.ready:
             return
         if self._in_flight is None and self._pending:
+            if monotonic() < self._batch_not_before:
+                return  # (PLANNER_DUTY: the tick sends it when due)
             now = self._now()
             pending, self._pending = self._pending, {}
             count, self._pending_goals = self._pending_goals, 0
@@ -540,6 +552,8 @@ class TrajectoryGenerator(Node):
             ready = self.time_of(stamp_ns)
             elapsed = max(0.0, ready - batch.start)
             self._planning_s, self._round_trip_s = reply.seconds, elapsed
+            self._batch_not_before = monotonic() + min(
+                reply.seconds * (1.0 / PLANNER_DUTY - 1.0), PLANNER_MAX_HOLD)
             if reply.error is not None or reply.rejected is not None:
                 if reply.error is not None:
                     logs.append(('error', f'planning failed:\n{reply.error}'))
@@ -710,6 +724,9 @@ class TrajectoryGenerator(Node):
         # times a second.
         self._setpoint_pub.publish(self._encoder.encode(nanoseconds, positions, velocities,
                                                         accelerations))
+        if self._pending and self._in_flight is None and monotonic() >= self._batch_not_before:
+            with self._lock:  # goals held back by PLANNER_DUTY
+                self._dispatch()
 
     def _publish_due_diagnostics(self) -> None:
         if self._diagnostics_due:
