@@ -47,8 +47,12 @@ def derivatives_at(coefficients: np.ndarray, local: np.ndarray, orders: int) -> 
     `coefficients` (n, DEGREE + 1) are ascending, `local` (n,); the result is (orders, n)
     (or (orders,) for one polynomial, `coefficients` (DEGREE + 1,) and a scalar `local`).
     """
-    powers = np.asarray(local)[..., None] ** _POWERS
-    return ((coefficients @ _DERIVATIVE[:orders]) * powers).sum(-1)
+    local = np.asarray(local, dtype=float)
+    powers = np.empty(local.shape + (DEGREE + 1,))
+    powers[..., 0] = 1.0
+    for power in range(1, DEGREE + 1):  # (products: faster than pow, within an ulp of it)
+        powers[..., power] = powers[..., power - 1] * local
+    return np.einsum('...i,...i->...', coefficients @ _DERIVATIVE[:orders], powers)
 
 
 @dataclass(frozen=True)
