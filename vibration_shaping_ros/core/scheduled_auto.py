@@ -17,6 +17,7 @@ frequencies).
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 import math
 import time as _time
@@ -27,7 +28,7 @@ from .limits import JointLimits, Mode
 from .metrics import settle_time
 from .schedule import FrequencySchedule
 from .scheduled_axis import Held, ScheduledAxis
-from .scheduled_planning import ScheduledPlanner, Scheduling
+from .scheduled_planning import FollowedMotion, ScheduledPlanner, Scheduling
 from .shaped_motion import ShapedMotion
 
 CANDIDATES = ('ruckig+zv@edges', 'ruckig+zvd@edges', 'ruckig+ei@phases',
@@ -68,7 +69,8 @@ class ScheduledAutoPlanner:
     auto for scheduled modes (module docstring); plan/hold/describe like AutoPlanner.
 
     `tolerance` the settle tolerance (joint unit), `uncertainty` the relative error of every
-    frequency of the schedule, `scheduling` another joint's rows (p, v, a) at absolute times.
+    frequency of the schedule, `scheduling` another joint's rows (p, v, a) at absolute times,
+    `optimal` whether today's AutoPlanner also tries its optimal (not filter-based) candidates.
     """
 
     method = 'auto'
@@ -76,9 +78,10 @@ class ScheduledAutoPlanner:
     def __init__(self, limits: JointLimits, modes: Sequence[Mode], schedule: FrequencySchedule,
                  tolerance: float = 1e-4, uncertainty: float = 0.0,
                  scheduling: Optional[Scheduling] = None,
-                 scheduling_end: float = -math.inf) -> None:
+                 scheduling_end: float = -math.inf, optimal: bool = True) -> None:
         """Check the arguments and build the band's plants."""
         self.limits, self.modes, self.schedule = limits, tuple(modes), schedule
+        self.optimal = bool(optimal)
         self.tolerance, self.uncertainty = float(tolerance), float(uncertainty)
         self.scheduling, self.scheduling_end = scheduling, float(scheduling_end)
         schedule.check(self.modes)
@@ -100,6 +103,24 @@ class ScheduledAutoPlanner:
         """Return a motion resting at `position` from `time` on."""
         return self.planners[0].hold(position, time)
 
+    @property
+    def scheduling_joint(self) -> Optional[str]:
+        """Return the scheduling joint while its motion is not given (following), or None."""
+        return self.schedule.joint if self.scheduling is None else None
+
+    def following(self, motion: ShapedMotion) -> 'ScheduledAutoPlanner':
+        """
+        Return a copy scheduled by `motion` (another joint's), followed until its end.
+
+        The copy shares today's planners (their designs) with this one.
+        """
+        scheduling = FollowedMotion(motion)
+        result = copy.copy(self)
+        result.scheduling, result.scheduling_end = scheduling, float(motion.end_time)
+        result.planners = tuple(planner.following(motion) for planner in self.planners)
+        result._remembered = []
+        return result
+
     def plan(self, start: float, goal: float, start_time: float = 0.0) -> ShapedMotion:
         """Plan the best rest-to-rest motion from `start` to `goal` from `start_time` (s)."""
         return self.choose(start, goal, start_time).motion
@@ -117,7 +138,8 @@ class ScheduledAutoPlanner:
         """Today's AutoPlanner for `goal_modes` (kept per modes: its designs cost)."""
         key = tuple(goal_modes)
         if key not in self._today:
-            self._today[key] = AutoPlanner(self.limits, key, self.tolerance, self.uncertainty)
+            self._today[key] = AutoPlanner(self.limits, key, self.tolerance, self.uncertainty,
+                                           optimal=self.optimal)
         return self._today[key]
 
     def worst_settle(self, motion: ShapedMotion, beat: float = math.inf) -> float:

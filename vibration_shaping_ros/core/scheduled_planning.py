@@ -59,6 +59,23 @@ PIECEWISE_PROFILES = ('ruckig', 'trapezoid', 'jerk_limited')
 Scheduling = Callable[[np.ndarray], np.ndarray]
 """Another joint's rows position, velocity, acceleration (3, n) at absolute times (s)."""
 
+
+@dataclass(frozen=True)
+class FollowedMotion:
+    """
+    A Scheduling read from another joint's motion (it pickles, unlike a closure).
+
+    Rows position, velocity, acceleration (3, n) of `motion` at absolute times (s): at rest
+    at its goal after its end, at its start before it begins.
+    """
+
+    motion: ShapedMotion
+
+    def __call__(self, times: np.ndarray) -> np.ndarray:
+        """Return the rows (3, n) at `times` (s)."""
+        return self.motion.evaluate(np.atleast_1d(np.asarray(times, dtype=float)), 3)
+
+
 _SAMPLES = 9                # positions sampled over a span to find its frequency range
 _TUNINGS = 2                # filter tunings, each followed by a correction of the goal
 _GOAL_ITERATIONS = 8        # corrections of the reference's goal with the filters fixed
@@ -156,6 +173,15 @@ class ScheduledPlanner:
     def hold(self, position: float, time: float) -> ShapedMotion:
         """Return a motion resting at `position` from `time` on."""
         return MotionPlanner('ruckig', self.limits).hold(position, time)
+
+    @property
+    def scheduling_joint(self) -> Optional[str]:
+        """Return the scheduling joint while its motion is not given (following), or None."""
+        return self.schedule.joint if self.scheduling is None else None
+
+    def following(self, motion: ShapedMotion) -> 'ScheduledPlanner':
+        """Return this planner with the scheduling position read from `motion` (another joint)."""
+        return replace(self, scheduling=FollowedMotion(motion))
 
     def plan(self, start: float, goal: float, start_time: float = 0.0) -> ShapedMotion:
         """Plan the rest-to-rest motion from `start` to `goal` beginning at `start_time` (s)."""
