@@ -15,11 +15,12 @@ The joint description (the same for both nodes, usually in a ``/**`` YAML sectio
         max_position: 2.5               # optional
       shoulder:
         frequencies_hz: [2.5]
-        # optional frequency schedule (simulator only): at each position of the scheduling
+        # optional frequency schedule (both nodes): at each position of the scheduling
         # joint (here the elbow; '' or absent: the joint's own position) a factor on every
         # mode's frequency (or one per mode, row-major: P x K values), piecewise linear,
         # clamped beyond the end points; frequency_scale_dampings (optional, P or P x K
-        # values) the same for the damping ratios
+        # values) the same for the damping ratios. The simulator's plant follows it; the
+        # generator plans the joint for it (scheduled_planner below)
         frequency_scale_joint: elbow
         frequency_scale_positions: [-2.5, 0.0, 2.5]
         frequency_scale_factors: [0.7, 1.0, 0.7]
@@ -108,13 +109,19 @@ class GeneratorConfig:
     profile: str
     shaper: str
     initial_positions: Tuple[float, ...]
-    planners: Mapping[str, Any]  # joint name -> core MotionPlanner
+    planners: Mapping[str, Any]  # joint -> core MotionPlanner, AutoPlanner or scheduled_planner
     synchronization: str = DEFAULT_SYNCHRONIZATION
 
     @property
     def joint_names(self) -> Tuple[str, ...]:
         """Joint names in parameter order."""
         return tuple(joint.name for joint in self.joints)
+
+    @property
+    def scheduling_joints(self) -> Tuple[str, ...]:
+        """Joints whose motion schedules another joint's modes (the planner needs it)."""
+        return tuple(dict.fromkeys(joint.schedule.joint for joint in self.joints
+                                   if joint.schedule is not None and joint.schedule.joint))
 
     def joint(self, name: str) -> JointConfig:
         """Return the configuration of joint `name`."""
@@ -167,6 +174,33 @@ def _override_text(node: Node, name: str, error: Exception) -> str:
     return f'{override.value!r} ({override.type_.name})'
 
 
+def declare_schedule_parameters(node: Node, joint: str) -> None:
+    """
+    Declare ``joints.<joint>.frequency_scale_*``: the joint's optional frequency schedule.
+
+    Both nodes declare them (declare_joint_parameters). An array not given is set to an empty
+    double array: the get_parameters service answers nothing when one name is unset.
+    """
+    for key, text, constraints in (
+            ('frequency_scale_positions', 'Positions of the scheduling joint (its unit) of the '
+             'frequency schedule of joint', 'strictly increasing; empty: no schedule'),
+            ('frequency_scale_factors', 'Frequency factors of the schedule of joint',
+             'each > 0; one per position (every mode) or positions x modes, row-major; the '
+             'modes stay in increasing order of frequency'),
+            ('frequency_scale_dampings', 'Damping ratios of the schedule of joint',
+             'each in [0, 1); empty (the modes keep theirs), one per position or positions x '
+             'modes, row-major')):
+        name = joint_parameter(joint, key)
+        _declare(node, name, Parameter.Type.DOUBLE_ARRAY,
+                 _descriptor(Parameter.Type.DOUBLE_ARRAY, f'{text} {joint}', constraints))
+        if _value(node, name) is None:
+            node.set_parameters([Parameter(name, Parameter.Type.DOUBLE_ARRAY, [])])
+    _declare(node, joint_parameter(joint, 'frequency_scale_joint'), Parameter.Type.STRING,
+             _descriptor(Parameter.Type.STRING, f'Joint whose position schedules the '
+                         f'frequencies of joint {joint}', "one of joint_names; '' (the "
+                         "default): the joint's own position"), default='')
+
+
 def declare_joint_parameters(node: Node, with_limits: bool = True) -> List[str]:
     """
     Declare ``joint_names`` then, for each name, ``joints.<name>.*``; return the names.
@@ -203,6 +237,8 @@ def declare_joint_parameters(node: Node, with_limits: bool = True) -> List[str]:
             _declare(node, joint_parameter(joint, key), Parameter.Type.DOUBLE,
                      _descriptor(Parameter.Type.DOUBLE, f'{text} of joint {joint} (optional)',
                                  'finite; min_position <= max_position'))
+    for joint in names:
+        declare_schedule_parameters(node, joint)
     return names
 
 
@@ -263,8 +299,8 @@ def parameter_values(node: Node, names: Iterable[str]) -> Dict[str, Any]:
 
 
 def joint_parameter_names(names: Sequence[str], with_limits: bool = True) -> List[str]:
-    """Return every per-joint parameter name for `names` (the schedule's: simulator only)."""
-    keys = MODE_KEYS + (LIMIT_KEYS + BOUND_KEYS if with_limits else SCHEDULE_KEYS)
+    """Return every per-joint parameter name for `names` (the limits' if `with_limits`)."""
+    keys = MODE_KEYS + SCHEDULE_KEYS + (LIMIT_KEYS + BOUND_KEYS if with_limits else ())
     return [joint_parameter(joint, key) for joint in names for key in keys]
 
 
@@ -394,6 +430,40 @@ def joints_from_values(values: Mapping[str, Any],
     return tuple(joints)
 
 
+def scheduled_method(profile: str, shaper: str) -> str:
+    """
+    Return the scheduled method (core/scheduled_planning.py) of a non-auto profile and shaper.
+
+    Profiles that take phase-wise filters (ruckig, trapezoid, jerk_limited) get one filter per
+    phase tuned to the frequencies where that phase happens (jerk_limited: the dissociated
+    jerk-limited profile); the others are tuned to the modes at the goal pose ('@end').
+    """
+    from vibration_shaping_ros.core.scheduled_planning import PIECEWISE_PROFILES
+
+    where = 'phases' if profile in PIECEWISE_PROFILES else 'end'
+    return f'{profile}+{shaper}@{where}'
+
+
+def scheduled_planner(joint: JointConfig, profile: str, shaper: str, tolerance: float,
+                      uncertainty: float) -> Any:
+    """
+    Return the generator's planner of a joint with a frequency schedule (valid arguments).
+
+    Profile auto: core ScheduledAutoPlanner (filter-based candidates of today's auto, as for
+    joints without a schedule); else core ScheduledPlanner with scheduled_method. A schedule by
+    another joint is completed with that joint's motion when a goal is planned (the planner
+    process's ``following``).
+    """
+    from vibration_shaping_ros.core.scheduled_auto import ScheduledAutoPlanner
+    from vibration_shaping_ros.core.scheduled_planning import ScheduledPlanner
+
+    if profile == 'auto':
+        return ScheduledAutoPlanner(joint.limits, joint.modes, joint.schedule, tolerance,
+                                    uncertainty, optimal=False)
+    return ScheduledPlanner(scheduled_method(profile, shaper), joint.limits, joint.modes,
+                            joint.schedule)
+
+
 def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
     """Build (and so validate) the generator's whole configuration; raises ParameterError."""
     from vibration_shaping_ros.core.auto import AutoPlanner
@@ -436,18 +506,22 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
             except ValueError as error:
                 name = 'auto_uncertainty' if 'uncertainty' in str(error) else 'auto_tolerance'
                 raise ParameterError(name, str(error)) from None
-            continue
-        try:
-            planners[joint.name] = MotionPlanner(profile=profile, shaper=shaper,
-                                                 limits=joint.limits, modes=joint.modes)
-        except ValueError as error:
-            text = str(error)
-            if not joint.modes and 'mode' in text:
-                parameter = joint_parameter(joint.name, 'frequencies_hz')
-            else:
-                parameter = f'joints.{joint.name}'
-            raise ParameterError(parameter, f'joint {joint.name!r} with profile {profile!r} '
-                                            f'and shaper {shaper!r}: {text}') from None
+        else:
+            try:
+                planners[joint.name] = MotionPlanner(profile=profile, shaper=shaper,
+                                                     limits=joint.limits, modes=joint.modes)
+            except ValueError as error:
+                text = str(error)
+                if not joint.modes and 'mode' in text:
+                    parameter = joint_parameter(joint.name, 'frequencies_hz')
+                else:
+                    parameter = f'joints.{joint.name}'
+                raise ParameterError(parameter, f'joint {joint.name!r} with profile '
+                                                f'{profile!r} and shaper {shaper!r}: '
+                                                f'{text}') from None
+        if joint.schedule is not None:
+            planners[joint.name] = scheduled_planner(joint, profile, shaper, tolerance,
+                                                     uncertainty)
     synchronization = values.get('synchronization') or DEFAULT_SYNCHRONIZATION
     if synchronization not in SYNCHRONIZATIONS:
         raise ParameterError('synchronization', f'unknown synchronization {synchronization!r} '
@@ -456,6 +530,12 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
         raise ParameterError('synchronization', 'phase needs one method for every joint, and '
                                                 'profile auto chooses one per joint and goal: '
                                                 'choose a profile, or synchronization time')
+    scheduled = [joint.name for joint in joints if joint.schedule is not None]
+    if synchronization == 'phase' and scheduled:
+        raise ParameterError('synchronization', 'phase moves every joint with one filter chain '
+                                                'at fixed frequencies, and '
+                                                f'{", ".join(scheduled)} follow(s) a frequency '
+                                                'schedule: choose time or none')
     if synchronization == 'phase':
         try:
             check_phase(list(planners.values()))
@@ -586,35 +666,10 @@ class SimConfig:
                 f'gap_timeout_s={self.gap_timeout_s:g}{noise} [{"; ".join(parts)}]')
 
 
-def declare_schedule_parameters(node: Node, joint: str) -> None:
-    """
-    Declare ``joints.<joint>.frequency_scale_*``: the joint's optional frequency schedule.
-
-    The simulator declares them; the generator does not (it plans on the modes as given),
-    so its parameters stay all set (the get_parameters service fails on an unset one).
-    """
-    for key, text, constraints in (
-            ('frequency_scale_positions', 'Positions of the scheduling joint (its unit) of the '
-             'frequency schedule of joint', 'strictly increasing; empty: no schedule'),
-            ('frequency_scale_factors', 'Frequency factors of the schedule of joint',
-             'each > 0; one per position (every mode) or positions x modes, row-major; the '
-             'modes stay in increasing order of frequency'),
-            ('frequency_scale_dampings', 'Damping ratios of the schedule of joint',
-             'each in [0, 1); empty (the modes keep theirs), one per position or positions x '
-             'modes, row-major')):
-        _declare(node, joint_parameter(joint, key), Parameter.Type.DOUBLE_ARRAY,
-                 _descriptor(Parameter.Type.DOUBLE_ARRAY, f'{text} {joint}', constraints))
-    _declare(node, joint_parameter(joint, 'frequency_scale_joint'), Parameter.Type.STRING,
-             _descriptor(Parameter.Type.STRING, f'Joint whose position schedules the '
-                         f'frequencies of joint {joint}', "one of joint_names; '' (the "
-                         "default): the joint's own position"), default='')
-
-
 def declare_sim_parameters(node: Node) -> List[str]:
     """Declare every parameter of the flexible-axis simulator; return the joint names."""
     names = declare_joint_parameters(node, with_limits=False)
     for joint in names:
-        declare_schedule_parameters(node, joint)
         for key, text in (('masses', 'Masses m_1..m_n of the chain after the actuator '
                                      '(eq. 1; kg or kg m^2); if given they replace the modes'),
                           ('stiffnesses', 'Stiffnesses k_1..k_n, k_i between mass i-1 and i '

@@ -124,7 +124,9 @@ class PlanRequest:
     A batch of work items, planned with the Setup of `generation` (motion times, s).
 
     `trajectory`: the given trajectory (core/trajectory_shaping.py) that the items of kind
-    'trajectory' follow, every joint of the Setup.
+    'trajectory' follow, every joint of the Setup. `scheduling`: the latest motion of each
+    joint whose position schedules another joint's modes (its motion planned in this batch,
+    if any, replaces it).
     """
 
     serial: int
@@ -133,6 +135,7 @@ class PlanRequest:
     replan_at: float
     items: Tuple[WorkItem, ...]
     trajectory: Optional[JointTrajectory] = None
+    scheduling: Mapping[str, MotionRef] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -359,7 +362,7 @@ class PlanningService:
             fresh: List[str] = [name for name in motions if request.now >= bases[name].end_time]
             together: List[str] = []  # planned from rest, goals (not excitations)
             failed: Dict[str, str] = {}
-            for item in request.items:
+            for item in _scheduling_first(request.items, setup.planners):
                 if item.joint in motions:
                     continue
                 base = bases[item.joint]
@@ -369,6 +372,7 @@ class PlanningService:
                         planner = MotionPlanner('ruckig', planner.limits)
                     else:
                         together.append(item.joint)
+                        planner = self._following(planner, request, motions, bases)
                     try:
                         motions[item.joint] = planner.plan(base.goal, item.goal, request.now)
                     except (ValueError, RuntimeError) as error:
@@ -395,6 +399,19 @@ class PlanningService:
         return PlanReply(request.serial, planned, failed, seconds=time.perf_counter() - began,
                          synchronization=synchronization, note=note, shaped=shaped)
 
+    def _following(self, planner: object, request: PlanRequest,
+                   motions: Mapping[str, ShapedMotion], bases: Mapping[str, ShapedMotion]
+                   ) -> object:
+        """Return `planner` given the motion of its scheduling joint, if it needs one."""
+        joint = getattr(planner, 'scheduling_joint', None)
+        if joint is None:
+            return planner
+        if joint in motions:
+            return planner.following(motions[joint])
+        if joint in bases:
+            return planner.following(bases[joint])
+        return planner.following(self._motion(request.scheduling[joint]))
+
     def _shape(self, request: PlanRequest, bases: Mapping[str, ShapedMotion]
                ) -> ShapedTrajectory:
         """
@@ -408,7 +425,8 @@ class PlanningService:
         names = setup.joint_names
         planners = [setup.planners[name] for name in names]
         if not all(isinstance(planner, MotionPlanner) for planner in planners):
-            raise ValueError('profile auto does not shape trajectories: choose a profile')
+            raise ValueError('profile auto and frequency schedules do not shape trajectories: '
+                             'choose a profile, without a schedule')
         check_phase(planners)
         moving = [name for name in names if request.now < bases[name].end_time]
         if moving:
@@ -445,6 +463,13 @@ class PlanningService:
                           points=len(points.offsets_ns), degree=points.degree,
                           relative_error=tuple(points.relative_error_bound().tolist()),
                           path_deviation=deviation)
+
+
+def _scheduling_first(items: Sequence[WorkItem], planners: Mapping[str, object]
+                      ) -> List[WorkItem]:
+    """Return `items` with the joints that schedule another's modes first (stable)."""
+    scheduling = {getattr(planner, 'scheduling_joint', None) for planner in planners.values()}
+    return sorted(items, key=lambda item: item.joint not in scheduling)
 
 
 def serve(connection: Connection, service: Optional[PlanningService] = None) -> None:

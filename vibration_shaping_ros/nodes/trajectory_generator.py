@@ -466,7 +466,9 @@ class TrajectoryGenerator(Node):
                                    kind.get(name, 'goal'))
                           for name, (position, serial) in pending.items())
             request = PlanRequest(self._request_serial, self._generation, now,
-                                  now + self._lookahead, items, trajectory)
+                                  now + self._lookahead, items, trajectory,
+                                  {name: self._schedules[name][-1].ref
+                                   for name in self._config.scheduling_joints})
             allowance = PLANNER_TIMEOUT + (AUTO_PLAN_TIMEOUT * len(items)
                                            if self._config.profile == 'auto' else 0.0)
             if trajectory is not None:
