@@ -256,3 +256,24 @@ def test_replanned_scheduled_motions_stay_continuous():
     after = replanned.evaluate([at], 3)[:, 0]
     assert np.allclose(after, before, rtol=0.0, atol=1e-9)
     assert math.isclose(replanned.evaluate([replanned.end_time + 1.0], 1)[0, 0], -0.5)
+
+
+def test_auto_chooses_for_the_schedule(rclpy_context):
+    """Profile auto on the scheduled shoulder: the core's ScheduledAutoPlanner's choice."""
+    goals = Goals(rclpy_context)
+    try:
+        assert goals.node.set_parameters([Parameter('profile', value='auto')])[0].successful
+        elbow = goals.move(['elbow'], [-2.0])['elbow']
+        lift = goals.move(['shoulder_lift'], [-0.8], timeout=60.0)['shoulder_lift']
+        config = goals.node.config
+        joint = config.joint('shoulder_lift')
+        planner = config.planners['shoulder_lift']
+        assert isinstance(planner, ScheduledAutoPlanner)
+        expected = ScheduledAutoPlanner(joint.limits, joint.modes, joint.schedule,
+                                        planner.tolerance, planner.uncertainty,
+                                        optimal=False).following(elbow).plan(
+                                            0.0, -0.8, lift.start_time)
+        times = np.linspace(lift.start_time, lift.end_time + 0.1, 401)
+        assert np.max(np.abs(lift.evaluate(times) - expected.evaluate(times))) <= 1e-12
+    finally:
+        goals.close()
