@@ -4,12 +4,12 @@
 Candidates: today's AutoPlanner (core/auto.py) given the modes at the goal pose (what a fixed
 configuration tuned where the joint stops would do), and the scheduled methods of
 scheduled_planning.py in CANDIDATES (edge-wise shaping on the plant, robust EI per phase and
-over the swept range, the dissociated jerk-limited profile, the end pose's ZVD). Each motion is
-simulated on the time-varying plant (core/scheduled_axis.py) for every frequency factor of the
-uncertainty band (the schedule's factors times 1 - u .. 1 + u), and the candidate with the
-smallest worst settle time wins (ties: the shorter move). Candidates are visited in order of
-duration and dropped once their duration reaches the best worst case found so far. Every
-candidate holds every limit, so the winner does too.
+over the swept range, the dissociated jerk-limited and damped-jerk profiles, the end pose's
+ZVD). Each motion is simulated on the time-varying plant (core/scheduled_axis.py) for every
+frequency factor of the uncertainty band (the schedule's factors times 1 - u .. 1 + u), and the
+candidate with the smallest worst settle time wins (ties: the shorter move). Candidates are
+visited in order of duration and dropped once their duration reaches the best worst case found
+so far. Every candidate holds every limit, so the winner does too.
 
 Another scheduling joint is followed until `scheduling_end` (s; the motion rests at its goal
 meanwhile, scheduled_axis.Held), then taken to rest (the plant then stays at the final pose's
@@ -32,7 +32,8 @@ from .scheduled_planning import FollowedMotion, ScheduledPlanner, Scheduling
 from .shaped_motion import ShapedMotion
 
 CANDIDATES = ('ruckig+zv@edges', 'ruckig+zvd@edges', 'ruckig+ei@phases',
-              'ruckig+2hump_ei@range', 'ruckig+zvd@end', 'jerk_limited@phases')
+              'ruckig+2hump_ei@range', 'ruckig+zvd@end', 'jerk_limited@phases',
+              'damped_jerk@phases')
 """Scheduled methods auto tries besides today's auto at the goal pose."""
 
 UNBOUNDED_CANDIDATES = ('trapezoid+zv@edges',)

@@ -12,15 +12,18 @@ A method on a scheduled joint is 'PROFILE[+SHAPER][@WHERE]':
 | `phases` | one filter per phase of the reference (acceleration, deceleration), tuned to the    |
 |          | range where that phase's output happens; `jerk_limited@phases` is the dissociated  |
 |          | jerk-limited profile (Béarée and Olabi, RCIM 29(2), 2013): each phase's jerk time  |
-|          | one damped period at that phase's frequency                                        |
+|          | one damped period at that phase's frequency; `damped_jerk@phases` the dissociated  |
+|          | damped-jerk profile: each phase's jerk a decaying staircase (damped_jerk_steps) at |
+|          | that phase's frequency and damping                                                 |
 | `edges`  | one filter per acceleration change of the reference, tuned to where its output      |
 |          | happens (phase_shaping.py aligns the edges of a phase on one mean delay)           |
 
 `phases` and `edges` take the profiles ruckig, trapezoid and jerk_limited (whose box is a ramp
-per edge); their motions end exactly at rest at the goal and hold every limit (the reference's
-limits are lowered until the output fits). The filters never change during a move: each edge's
-output is a convex combination of delayed copies of that edge (no continuously varying delay,
-which would add velocity and acceleration beyond the reference's).
+per edge), `phases` also damped_jerk; their motions end exactly at rest at the goal and hold
+every limit (the reference's limits are lowered until the output fits). The filters never
+change during a move: each edge's output is a convex combination of delayed copies of that
+edge (no continuously varying delay, which would add velocity and acceleration beyond the
+reference's).
 
 The scheduling position is the joint's own (the motion's position), or `scheduling`, a function
 of absolute times giving another joint's positions.
@@ -53,8 +56,11 @@ PLACEMENTS = ('start', 'mid', 'end', 'range', 'phases', 'edges')
 PIECEWISE = ('phases', 'edges')
 """Placements with one filter per phase or edge of the reference."""
 
-PIECEWISE_PROFILES = ('ruckig', 'trapezoid', 'jerk_limited')
-"""Profiles the piecewise placements take."""
+PIECEWISE_PROFILES = ('ruckig', 'trapezoid', 'jerk_limited', 'damped_jerk')
+"""Profiles the piecewise placements take (damped_jerk: @phases only)."""
+
+DAMPED_JERK_STEPS = 8
+"""Steps of the damped-jerk staircase per window (more when the window holds 8 periods)."""
 
 Scheduling = Callable[[np.ndarray], np.ndarray]
 """Another joint's rows position, velocity, acceleration (3, n) at absolute times (s)."""
@@ -100,6 +106,8 @@ def parse_scheduled_method(text: str) -> Tuple[str, str, Optional[str]]:
     if where in PIECEWISE and profile not in PIECEWISE_PROFILES:
         raise ValueError(f'@{where} takes the profiles {", ".join(PIECEWISE_PROFILES)}, got '
                          f'{profile!r}')
+    if where == 'edges' and profile == 'damped_jerk':
+        raise ValueError('damped_jerk takes @phases, not @edges')
     return profile, shaper, where
 
 
@@ -133,6 +141,31 @@ def band_parts(name: str, low: Sequence[Mode], high: Sequence[Mode]
             vtol = _robust_vtol(name, _rounded((top.frequency_hz - centre) / centre))
         parts.append((mode, shaper_for_modes(name, (mode,), vtol)))
     return parts
+
+
+def damped_jerk_steps(mode: Mode, change: float, max_jerk: float,
+                      steps: int = DAMPED_JERK_STEPS) -> Tuple[Shaper, float]:
+    """
+    Return the damped-jerk filter of an acceleration step as a staircase: (shaper, h in s).
+
+    Béarée's damped-jerk profile (THEORY.md) smooths an acceleration step of `change` by the
+    truncated exponential c e^(-z w t) over m damped periods, whose zeros sit on the mode's
+    poles. Here the exponential is sampled: a box of h = m Td / N then N impulses
+    A_k = q^k / sum q^i at k h, q = e^(-z w h): the jerk is a decaying staircase, the
+    reference stays piecewise polynomial, and the mode is still cancelled exactly (at
+    s = -z w + j wd, sum A_k e^(-s k h) is proportional to sum_k e^(-j 2 pi m k / N) = 0 for
+    N not dividing m). The peak jerk |change| A_0 / h tends to the exponential's k |change| /
+    (m Td) as N grows; m is the smallest window holding it within `max_jerk` (unit/s^3).
+    """
+    m = 1
+    while True:
+        count = max(int(steps), m + 1)
+        h = m * mode.damped_period / count
+        weights = np.exp(-mode.damping * mode.omega * h * np.arange(count))
+        amplitudes = weights / weights.sum()
+        if abs(change) * amplitudes[0] / h <= max_jerk * (1.0 + 1e-12):
+            return Shaper(amplitudes, h * np.arange(count)), h
+        m += 1
 
 
 def convolved(shapers: Sequence[Shaper]) -> Shaper:
@@ -434,16 +467,20 @@ class ScheduledPlanner:
         positions = self.positions(motion, np.linspace(first, last, _SAMPLES))
         lowest, highest = self._band(float(np.min(positions)), float(np.max(positions)))
         profile, shaper = self._parts[:2]
-        box = 0.0
-        if profile == 'jerk_limited':
+        box, first = 0.0, []
+        if profile in ('jerk_limited', 'damped_jerk'):
             middle = Mode(0.5 * (lowest[0].frequency_hz + highest[0].frequency_hz),
                           lowest[0].damping)
-            periods = max(1, math.ceil(change / (self.limits.max_jerk * middle.damped_period)
-                                       - 1e-9))
-            box = periods * middle.damped_period
+            if profile == 'jerk_limited':
+                periods = max(1, math.ceil(change / (self.limits.max_jerk
+                                                     * middle.damped_period) - 1e-9))
+                box = periods * middle.damped_period
+            else:
+                staircase, box = damped_jerk_steps(middle, change, self.limits.max_jerk)
+                first = [staircase]
             lowest, highest = lowest[1:], highest[1:]
-        return EdgeFilter(convolved([part for _, part in band_parts(shaper, lowest, highest)]),
-                          box)
+        return EdgeFilter(convolved(first + [part for _, part in band_parts(shaper, lowest,
+                                                                            highest)]), box)
 
 
 def _ramp_inputs(times: np.ndarray, u: np.ndarray, width: float, change: float) -> np.ndarray:

@@ -27,8 +27,8 @@ DEFAULT_METHODS = PROFILES + ('ruckig+zv', 'ruckig+zvd', 'ruckig+ei', 'trapezoid
 """Methods `compare` runs when --methods is not given."""
 
 SCHEDULED_METHODS = ('ruckig+zvd@start', 'ruckig+zvd@end', 'ruckig+2hump_ei@range',
-                     'ruckig+ei@phases', 'jerk_limited@phases', 'ruckig+zv@edges',
-                     'ruckig+zvd@edges')
+                     'ruckig+ei@phases', 'jerk_limited@phases', 'damped_jerk@phases',
+                     'ruckig+zv@edges', 'ruckig+zvd@edges')
 """Methods added to the default ones when the modes follow a schedule."""
 
 

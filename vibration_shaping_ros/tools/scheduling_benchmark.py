@@ -10,8 +10,9 @@ the motion holds every limit on a dense sample (metrics.limits_ok, jerk included
 
 - `ruckig`; ZVD and EI tuned to the start, middle and end frequency (`ruckig+zvd@start`, ...)
   and the 2-hump EI sized for the range swept (`ruckig+2hump_ei@range`): the fixed ones;
-- the dissociated jerk-limited profile `jerk_limited@phases`, the robust EI per phase
-  `ruckig+ei@phases`, and edge-wise shaping `ruckig+zv@edges`, `ruckig+zvd@edges`;
+- the dissociated jerk-limited and damped-jerk profiles `jerk_limited@phases`,
+  `damped_jerk@phases`, the robust EI per phase `ruckig+ei@phases`, and edge-wise shaping
+  `ruckig+zv@edges`, `ruckig+zvd@edges`;
 - `today_auto`: today's AutoPlanner given the modes at the goal pose;
 - `auto`: ScheduledAutoPlanner, which includes today's auto among its candidates.
 
@@ -53,8 +54,8 @@ FIXED_METHODS = ('ruckig+zvd@start', 'ruckig+zvd@mid', 'ruckig+zvd@end', 'ruckig
 """Methods tuned to one frequency (or one band) for the whole move."""
 
 DEFAULT_METHODS = ('ruckig',) + FIXED_METHODS + (
-    'jerk_limited@phases', 'ruckig+ei@phases', 'ruckig+zv@edges', 'ruckig+zvd@edges',
-    'today_auto', 'auto')
+    'jerk_limited@phases', 'damped_jerk@phases', 'ruckig+ei@phases', 'ruckig+zv@edges',
+    'ruckig+zvd@edges', 'today_auto', 'auto')
 """Methods run when none are given."""
 
 GROUPS = (('under 5 %', 0.0, 0.05), ('5 to 20 %', 0.05, 0.2), ('20 % or more', 0.2, math.inf))
