@@ -47,13 +47,13 @@ def test_schedules_give_scheduled_planners():
     config = generator_config_from_values(values(frequency_scale_positions=[0.0, 1.0],
                                                  frequency_scale_factors=[1.0, 0.7]))
     planner = config.planners['a']
-    assert isinstance(planner, ScheduledPlanner) and planner.method == 'damped_jerk+zv@end'
+    assert isinstance(planner, ScheduledPlanner) and planner.method == 'damped_jerk+zv@phases'
     assert planner.scheduling_joint is None and config.scheduling_joints == ()
     assert isinstance(config.planners['b'], MotionPlanner)
     # pickles (it crosses to the planner process in a Setup) and plans as the core does
     copy = pickle.loads(pickle.dumps(planner))
     assert np.array_equal(copy.plan(0.0, 1.0).evaluate([0.3, 0.9]),
-                          ScheduledPlanner('damped_jerk+zv@end', config.joint('a').limits,
+                          ScheduledPlanner('damped_jerk+zv@phases', config.joint('a').limits,
                                            config.joint('a').modes,
                                            config.joint('a').schedule).plan(0.0, 1.0)
                           .evaluate([0.3, 0.9]))
@@ -71,7 +71,7 @@ def test_schedules_give_scheduled_planners():
 
 @pytest.mark.parametrize('profile, where', [('ruckig', 'phases'), ('trapezoid', 'phases'),
                                             ('jerk_limited', 'phases'), ('cubic', 'end'),
-                                            ('quintic', 'end'), ('damped_jerk', 'end')])
+                                            ('quintic', 'end'), ('damped_jerk', 'phases')])
 def test_scheduled_method_of_each_profile(profile, where):
     assert scheduled_method(profile, 'zv') == f'{profile}+zv@{where}'
 
@@ -134,7 +134,7 @@ def test_the_example_overlay_and_its_parameters(rclpy_context, tmp_path):
     spinner = SpinThread(rclpy_context, node, probe)
     try:
         lift = node.config.planners['shoulder_lift']
-        assert isinstance(lift, ScheduledPlanner) and lift.method == 'damped_jerk+zv@end'
+        assert isinstance(lift, ScheduledPlanner) and lift.method == 'damped_jerk+zv@phases'
         assert lift.scheduling_joint == 'elbow'
         assert lift.schedule.factors.tolist() == [[0.7, 1.0], [1.0, 1.0], [0.7, 1.0]]
         assert isinstance(node.config.planners['elbow'], MotionPlanner)
@@ -208,7 +208,7 @@ def test_goals_are_planned_for_the_schedule(rclpy_context):
         elbow = goals.move(['elbow'], [2.0])['elbow']
         lift = goals.move(['shoulder_lift'], [1.0])['shoulder_lift']
         config = goals.node.config.joint('shoulder_lift')
-        expected = ScheduledPlanner('damped_jerk+zv@end', config.limits, config.modes,
+        expected = ScheduledPlanner('damped_jerk+zv@phases', config.limits, config.modes,
                                     config.schedule).following(elbow).plan(
                                         0.0, 1.0, lift.start_time)
         times = np.linspace(lift.start_time, lift.end_time + 0.1, 401)
@@ -224,7 +224,7 @@ def test_goals_are_planned_for_the_schedule(rclpy_context):
         assert scheduled < 0.25 * unscheduled
         # one goal for both: the elbow is planned first, the shoulder follows its new motion
         both = goals.move(['shoulder_lift', 'elbow'], [0.0, 0.5])
-        expected = ScheduledPlanner('damped_jerk+zv@end', config.limits, config.modes,
+        expected = ScheduledPlanner('damped_jerk+zv@phases', config.limits, config.modes,
                                     config.schedule).following(both['elbow']).plan(
                                         1.0, 0.0, both['shoulder_lift'].start_time)
         times = np.linspace(both['shoulder_lift'].start_time, both['shoulder_lift'].end_time,

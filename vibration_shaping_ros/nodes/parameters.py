@@ -434,9 +434,10 @@ def scheduled_method(profile: str, shaper: str) -> str:
     """
     Return the scheduled method (core/scheduled_planning.py) of a non-auto profile and shaper.
 
-    Profiles that take phase-wise filters (ruckig, trapezoid, jerk_limited) get one filter per
-    phase tuned to the frequencies where that phase happens (jerk_limited: the dissociated
-    jerk-limited profile); the others are tuned to the modes at the goal pose ('@end').
+    Profiles that take phase-wise filters (ruckig, trapezoid, jerk_limited, damped_jerk) get
+    one filter per phase tuned to the frequencies where that phase happens (jerk_limited and
+    damped_jerk: the dissociated profiles); cubic and quintic are tuned to the modes at the
+    goal pose ('@end').
     """
     from vibration_shaping_ros.core.scheduled_planning import PIECEWISE_PROFILES
 
