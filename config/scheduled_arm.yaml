@@ -8,8 +8,8 @@
 #       --params-file config/small_arm.yaml --params-file config/scheduled_arm.yaml
 #
 # The simulator's plant follows the schedule; the generator plans shoulder_lift for it: with
-# the arm's profile damped_jerk and shaper zv, tuned to the modes at the pose where the move
-# ends (the elbow's position from its current motion: README, "Frequency schedules").
+# the arm's profile damped_jerk and shaper zv, each phase tuned to the modes where it happens
+# (the elbow's position from its motion: README, "Modes that change with the pose").
 /**:
   ros__parameters:
     joints:
