@@ -272,6 +272,20 @@ def test_refusals_and_ctrl_c_leave_the_generator_as_it_was(
     assert nodes.spin_until(lambda: len(nodes.events) == 2, 5.0), nodes.events
     assert nodes.modes('elbow') == original
     check_changes_at_rest(nodes)
+    # a joint whose modes follow a frequency schedule is refused before anything moves
+    from rclpy.parameter import Parameter
+
+    future = nodes.parameters.set_parameters_atomically([
+        Parameter('joints.elbow.frequency_scale_positions', value=[0.0, 1.0]),
+        Parameter('joints.elbow.frequency_scale_factors', value=[1.0, 0.9])])
+    assert nodes.spin_until(future.done, 10.0) and future.result().result.successful
+    count = len(nodes.setpoints)
+    with open(tmp_path / 'scheduled.txt', 'w+') as out:
+        with pytest.raises(TuneError, match='elbow: the modes follow a frequency schedule'):
+            tune(TuneOptions(joints=('elbow',), generator=nodes.generator,
+                             response=f'{nodes.namespace}/flexible_axis_sim/deflection',
+                             window_s=0.5, excitations=1), out, context=rclpy_context)
+    assert all(not any(m.points[0].velocities) for m in nodes.setpoints[count:])
 
 
 def test_bad_command_lines_are_refused(capsys):

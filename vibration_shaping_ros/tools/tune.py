@@ -323,6 +323,11 @@ class _Cycle:
             raise TuneError(str(error)) from None
         self.values = session.get_parameters(generator_parameter_names(generator_names))
         self.config = generator_config_from_values(self.values)
+        scheduled = [j for j in self.options.joints if self.config.joint(j).schedule is not None]
+        if scheduled:
+            raise TuneError(f'{", ".join(scheduled)}: the modes follow a frequency schedule '
+                            '(frequencies_hz is its base, the modes at one pose are not): '
+                            'tune identifies one pose, not a schedule')
         self.result.old_modes = {j: list(self.config.joint(j).modes) for j in self.options.joints}
         self.say(f'{self.options.generator}: profile {self.config.profile}, shaper '
                  f'{self.config.shaper}; response {self.options.response} '
