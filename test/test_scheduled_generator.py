@@ -111,11 +111,13 @@ def test_bad_tables_name_their_parameter(case):
     assert reason in raised.value.reason
 
 
-def test_phase_synchronization_refuses_schedules():
-    with pytest.raises(ParameterError, match="'synchronization'.*a follow"):
+@pytest.mark.parametrize('synchronization', ['time', 'phase'])
+def test_synchronization_refuses_schedules(synchronization):
+    with pytest.raises(ParameterError, match=f"'synchronization': {synchronization} is not for "
+                                             r'joints .*\(a\)'):
         generator_config_from_values(dict(values(frequency_scale_positions=[0.0, 1.0],
                                                  frequency_scale_factors=[1.0, 0.7]),
-                                          synchronization='phase'))
+                                          synchronization=synchronization))
 
 
 def generator(context, *files, namespace=None):

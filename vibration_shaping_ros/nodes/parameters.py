@@ -532,11 +532,14 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
                                                 'profile auto chooses one per joint and goal: '
                                                 'choose a profile, or synchronization time')
     scheduled = [joint.name for joint in joints if joint.schedule is not None]
-    if synchronization == 'phase' and scheduled:
-        raise ParameterError('synchronization', 'phase moves every joint with one filter chain '
-                                                'at fixed frequencies, and '
-                                                f'{", ".join(scheduled)} follow(s) a frequency '
-                                                'schedule: choose time or none')
+    if synchronization != DEFAULT_SYNCHRONIZATION and scheduled:
+        # phase: one filter chain at fixed frequencies; time: stretching a phase- or edge-wise
+        # shaped motion (its reference is the filters' output) would scale its filter delays
+        raise ParameterError('synchronization', f'{synchronization} is not for joints whose '
+                                                'modes follow a frequency schedule '
+                                                f'({", ".join(scheduled)}): their filters are '
+                                                'tuned along the planned motion, which '
+                                                'synchronizing would change; choose none')
     if synchronization == 'phase':
         try:
             check_phase(list(planners.values()))
