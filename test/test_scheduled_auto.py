@@ -43,3 +43,13 @@ def test_bad_arguments():
         ScheduledAutoPlanner(LIMITS, MODES, FrequencySchedule.constant(), uncertainty=0.5)
     with pytest.raises(ValueError):
         ScheduledAutoPlanner(LIMITS, MODES, FrequencySchedule.constant(), tolerance=math.nan)
+
+
+def test_todays_planners_are_kept_for_the_latest_goal_modes_only():
+    planner = ScheduledAutoPlanner(LIMITS, MODES, FrequencySchedule([0.0, 1.0], [1.0, 0.7]),
+                                   optimal=False)
+    first = planner.today((Mode(3.0, 0.02),))
+    assert planner.today((Mode(3.0, 0.02),)) is first and not first.optimal
+    others = [planner.today((Mode(2.0 + 0.01 * k, 0.02),)) for k in range(16)]
+    assert planner.today((Mode(2.15, 0.02),)) is others[-1]
+    assert planner.today((Mode(3.0, 0.02),)) is not first  # the oldest was let go

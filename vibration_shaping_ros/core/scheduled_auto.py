@@ -17,6 +17,7 @@ frequencies).
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 import copy
 from dataclasses import dataclass
 import math
@@ -43,6 +44,9 @@ TODAY = 'auto@end'
 """Label of today's AutoPlanner given the modes at the goal pose."""
 
 _REMEMBERED = 32
+# today's planners kept (one per goal modes: a long-lived planner whose own position schedules
+# its modes meets new ones at every goal)
+_TODAY_KEPT = 16
 
 
 @dataclass(frozen=True)
@@ -97,7 +101,7 @@ class ScheduledAutoPlanner:
         names = CANDIDATES + (UNBOUNDED_CANDIDATES if math.isinf(limits.max_jerk) else ())
         self.planners = tuple(ScheduledPlanner(name, limits, self.modes, schedule, scheduling)
                               for name in names)
-        self._today: Dict[Tuple[Mode, ...], AutoPlanner] = {}
+        self._today: 'OrderedDict[Tuple[Mode, ...], AutoPlanner]' = OrderedDict()
         self._remembered: List[Tuple[ShapedMotion, ScheduledChoice]] = []
 
     def hold(self, position: float, time: float) -> ShapedMotion:
@@ -138,9 +142,13 @@ class ScheduledAutoPlanner:
     def today(self, goal_modes: Sequence[Mode]) -> AutoPlanner:
         """Today's AutoPlanner for `goal_modes` (kept per modes: its designs cost)."""
         key = tuple(goal_modes)
-        if key not in self._today:
+        if key in self._today:
+            self._today.move_to_end(key)
+        else:
             self._today[key] = AutoPlanner(self.limits, key, self.tolerance, self.uncertainty,
                                            optimal=self.optimal)
+            if len(self._today) > _TODAY_KEPT:
+                self._today.popitem(last=False)
         return self._today[key]
 
     def worst_settle(self, motion: ShapedMotion, beat: float = math.inf) -> float:
