@@ -154,3 +154,24 @@ def test_the_dissociated_damped_jerk_cancels_each_phase_at_its_own_mode():
     assert residual('damped_jerk@end') > 1e-6              # ~3e-6: the start's (by luck small)
     assert residual('damped_jerk@phases') < 1e-12          # ~2e-14
     assert residual('jerk_limited@phases') > 1e-3          # ~2e-3: its box ignores the damping
+
+
+@pytest.mark.parametrize('start, goal', [(0.0, 1.0), (0.9, 0.3), (0.0, 0.05)])
+def test_the_dissociated_damped_jerk_holds_the_limits_on_a_dense_grid(start, goal):
+    """Brute force: v and a sampled, the jerk from differences of the sampled acceleration."""
+    modes = (Mode(3.0, 0.1), Mode(8.0, 0.05))
+    schedule = FrequencySchedule([0.0, 1.0], [[1.0, 1.0], [0.6, 0.7]])
+    planner = ScheduledPlanner('damped_jerk+zv@phases', LIMITS, modes, schedule)
+    motion = planner.plan(start, goal)
+    times = np.linspace(motion.start_time, motion.end_time, 200001)
+    p, v, a = motion.evaluate(times, 3)
+    assert np.max(np.abs(v)) <= LIMITS.max_velocity * (1 + 1e-9)
+    assert np.max(np.abs(a)) <= LIMITS.max_acceleration * (1 + 1e-9)
+    assert np.max(np.abs(np.diff(a) / np.diff(times))) <= LIMITS.max_jerk * (1 + 1e-6)
+    # the output itself reaches the goal at rest: the sample dt before its end is within the
+    # jerk limit's reach of it
+    dt, jerk = times[-1] - times[-2], LIMITS.max_jerk
+    assert p[0] == pytest.approx(start, abs=1e-12)
+    assert abs(a[-2]) <= jerk * dt * (1 + 1e-6)
+    assert abs(v[-2]) <= jerk * dt ** 2 / 2 * (1 + 1e-6) + 1e-12
+    assert abs(p[-2] - goal) <= jerk * dt ** 3 / 6 * (1 + 1e-6) + 1e-12
