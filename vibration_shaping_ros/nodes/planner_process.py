@@ -79,7 +79,7 @@ class Setup:
 
     generation: int
     joint_names: Tuple[str, ...]
-    planners: Mapping[str, object]  # joint -> core MotionPlanner or AutoPlanner
+    planners: Mapping[str, object]  # joint -> parameters.GeneratorConfig.planners
     synchronization: str = 'none'  # core/synchronization.SYNCHRONIZATIONS
 
 
