@@ -204,6 +204,8 @@ def test_goals_are_planned_for_the_schedule(rclpy_context):
 
     The simulated residual vibration (the simulator's plant of small_arm.yaml under the same
     schedule, the elbow at rest) is smaller than with the plan at the fixed frequencies.
+    Position, velocity and acceleration are compared (a motion the stream starts late is
+    shifted, which moves its breaks, where the jerk jumps, by rounding).
     """
     goals = Goals(rclpy_context)
     try:
@@ -214,7 +216,7 @@ def test_goals_are_planned_for_the_schedule(rclpy_context):
                                     config.schedule).following(elbow).plan(
                                         0.0, 1.0, lift.start_time)
         times = np.linspace(lift.start_time, lift.end_time + 0.1, 401)
-        assert np.max(np.abs(lift.evaluate(times) - expected.evaluate(times))) <= 1e-12
+        assert np.max(np.abs(lift.evaluate(times, 3) - expected.evaluate(times, 3))) <= 1e-12
         fixed = MotionPlanner('damped_jerk', config.limits, config.modes, 'zv').plan(
             0.0, 1.0, lift.start_time)
         simulated = load_config()['/**/flexible_axis_sim']['ros__parameters']['joints']
@@ -229,10 +231,10 @@ def test_goals_are_planned_for_the_schedule(rclpy_context):
         expected = ScheduledPlanner('damped_jerk+zv@phases', config.limits, config.modes,
                                     config.schedule).following(both['elbow']).plan(
                                         1.0, 0.0, both['shoulder_lift'].start_time)
-        times = np.linspace(both['shoulder_lift'].start_time, both['shoulder_lift'].end_time,
-                            401)
-        assert np.max(np.abs(both['shoulder_lift'].evaluate(times)
-                             - expected.evaluate(times))) <= 1e-12
+        times = np.linspace(both['shoulder_lift'].start_time,
+                            both['shoulder_lift'].end_time + 0.1, 401)
+        assert np.max(np.abs(both['shoulder_lift'].evaluate(times, 3)
+                             - expected.evaluate(times, 3))) <= 1e-12
     finally:
         goals.close()
 
@@ -276,6 +278,6 @@ def test_auto_chooses_for_the_schedule(rclpy_context):
                                         optimal=False).following(elbow).plan(
                                             0.0, -0.8, lift.start_time)
         times = np.linspace(lift.start_time, lift.end_time + 0.1, 401)
-        assert np.max(np.abs(lift.evaluate(times) - expected.evaluate(times))) <= 1e-12
+        assert np.max(np.abs(lift.evaluate(times, 3) - expected.evaluate(times, 3))) <= 1e-12
     finally:
         goals.close()
