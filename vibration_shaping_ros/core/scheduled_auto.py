@@ -4,12 +4,12 @@
 Candidates: today's AutoPlanner (core/auto.py) given the modes at the goal pose (what a fixed
 configuration tuned where the joint stops would do), and the scheduled methods of
 scheduled_planning.py in CANDIDATES (edge-wise shaping on the plant, robust EI per phase and
-over the swept range, the dissociated jerk-limited profile, the end pose's ZVD). Each motion is
-simulated on the time-varying plant (core/scheduled_axis.py) for every frequency factor of the
-uncertainty band (the schedule's factors times 1 - u .. 1 + u), and the candidate with the
-smallest worst settle time wins (ties: the shorter move). Candidates are visited in order of
-duration and dropped once their duration reaches the best worst case found so far. Every
-candidate holds every limit, so the winner does too.
+over the swept range, the dissociated jerk-limited and damped-jerk profiles, the end pose's
+ZVD). Each motion is simulated on the time-varying plant (core/scheduled_axis.py) for every
+frequency factor of the uncertainty band (the schedule's factors times 1 - u .. 1 + u), and the
+candidate with the smallest worst settle time wins (ties: the shorter move). Candidates are
+visited in order of duration and dropped once their duration reaches the best worst case found
+so far. Every candidate holds every limit, so the winner does too.
 
 Another scheduling joint is followed until `scheduling_end` (s; the motion rests at its goal
 meanwhile, scheduled_axis.Held), then taken to rest (the plant then stays at the final pose's
@@ -17,6 +17,8 @@ frequencies).
 """
 from __future__ import annotations
 
+from collections import OrderedDict
+import copy
 from dataclasses import dataclass
 import math
 import time as _time
@@ -27,11 +29,12 @@ from .limits import JointLimits, Mode
 from .metrics import settle_time
 from .schedule import FrequencySchedule
 from .scheduled_axis import Held, ScheduledAxis
-from .scheduled_planning import ScheduledPlanner, Scheduling
+from .scheduled_planning import FollowedMotion, ScheduledPlanner, Scheduling
 from .shaped_motion import ShapedMotion
 
 CANDIDATES = ('ruckig+zv@edges', 'ruckig+zvd@edges', 'ruckig+ei@phases',
-              'ruckig+2hump_ei@range', 'ruckig+zvd@end', 'jerk_limited@phases')
+              'ruckig+2hump_ei@range', 'ruckig+zvd@end', 'jerk_limited@phases',
+              'damped_jerk@phases')
 """Scheduled methods auto tries besides today's auto at the goal pose."""
 
 UNBOUNDED_CANDIDATES = ('trapezoid+zv@edges',)
@@ -41,6 +44,9 @@ TODAY = 'auto@end'
 """Label of today's AutoPlanner given the modes at the goal pose."""
 
 _REMEMBERED = 32
+# today's planners kept (one per goal modes: a long-lived planner whose own position schedules
+# its modes meets new ones at every goal)
+_TODAY_KEPT = 16
 
 
 @dataclass(frozen=True)
@@ -68,7 +74,8 @@ class ScheduledAutoPlanner:
     auto for scheduled modes (module docstring); plan/hold/describe like AutoPlanner.
 
     `tolerance` the settle tolerance (joint unit), `uncertainty` the relative error of every
-    frequency of the schedule, `scheduling` another joint's rows (p, v, a) at absolute times.
+    frequency of the schedule, `scheduling` another joint's rows (p, v, a) at absolute times,
+    `optimal` whether today's AutoPlanner also tries its optimal (not filter-based) candidates.
     """
 
     method = 'auto'
@@ -76,9 +83,10 @@ class ScheduledAutoPlanner:
     def __init__(self, limits: JointLimits, modes: Sequence[Mode], schedule: FrequencySchedule,
                  tolerance: float = 1e-4, uncertainty: float = 0.0,
                  scheduling: Optional[Scheduling] = None,
-                 scheduling_end: float = -math.inf) -> None:
+                 scheduling_end: float = -math.inf, optimal: bool = True) -> None:
         """Check the arguments and build the band's plants."""
         self.limits, self.modes, self.schedule = limits, tuple(modes), schedule
+        self.optimal = bool(optimal)
         self.tolerance, self.uncertainty = float(tolerance), float(uncertainty)
         self.scheduling, self.scheduling_end = scheduling, float(scheduling_end)
         schedule.check(self.modes)
@@ -93,12 +101,30 @@ class ScheduledAutoPlanner:
         names = CANDIDATES + (UNBOUNDED_CANDIDATES if math.isinf(limits.max_jerk) else ())
         self.planners = tuple(ScheduledPlanner(name, limits, self.modes, schedule, scheduling)
                               for name in names)
-        self._today: Dict[Tuple[Mode, ...], AutoPlanner] = {}
+        self._today: 'OrderedDict[Tuple[Mode, ...], AutoPlanner]' = OrderedDict()
         self._remembered: List[Tuple[ShapedMotion, ScheduledChoice]] = []
 
     def hold(self, position: float, time: float) -> ShapedMotion:
         """Return a motion resting at `position` from `time` on."""
         return self.planners[0].hold(position, time)
+
+    @property
+    def scheduling_joint(self) -> Optional[str]:
+        """Return the scheduling joint while its motion is not given (following), or None."""
+        return self.schedule.joint if self.scheduling is None else None
+
+    def following(self, motion: ShapedMotion) -> 'ScheduledAutoPlanner':
+        """
+        Return a copy scheduled by `motion` (another joint's), followed until its end.
+
+        The copy shares today's planners (their designs) with this one.
+        """
+        scheduling = FollowedMotion(motion)
+        result = copy.copy(self)
+        result.scheduling, result.scheduling_end = scheduling, float(motion.end_time)
+        result.planners = tuple(planner.following(motion) for planner in self.planners)
+        result._remembered = []
+        return result
 
     def plan(self, start: float, goal: float, start_time: float = 0.0) -> ShapedMotion:
         """Plan the best rest-to-rest motion from `start` to `goal` from `start_time` (s)."""
@@ -116,8 +142,13 @@ class ScheduledAutoPlanner:
     def today(self, goal_modes: Sequence[Mode]) -> AutoPlanner:
         """Today's AutoPlanner for `goal_modes` (kept per modes: its designs cost)."""
         key = tuple(goal_modes)
-        if key not in self._today:
-            self._today[key] = AutoPlanner(self.limits, key, self.tolerance, self.uncertainty)
+        if key in self._today:
+            self._today.move_to_end(key)
+        else:
+            self._today[key] = AutoPlanner(self.limits, key, self.tolerance, self.uncertainty,
+                                           optimal=self.optimal)
+            if len(self._today) > _TODAY_KEPT:
+                self._today.popitem(last=False)
         return self._today[key]
 
     def worst_settle(self, motion: ShapedMotion, beat: float = math.inf) -> float:
