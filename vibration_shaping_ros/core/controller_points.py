@@ -46,13 +46,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Optional, Sequence
+from typing import List, Optional, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .hermite import CUBIC, END_PEAKS, interpolant, PEANO, QUINTIC
-from .reference import derivatives_at
+from .hermite import CUBIC, END_PEAKS, interpolant, PEANO, polynomial_derivatives, QUINTIC
+from .sampler import Pieces
 from .shaped_motion import ShapedMotion
 
 POSITION_ERROR = 1e-8
@@ -79,6 +79,8 @@ MIN_SPACING = 1e-3
 """Points added between events are at least this far apart (s)."""
 
 _ORDERS = 7  # derivatives 0..6: a piece's state at an event and its f^(4), f^(6)
+_EXPONENTS = np.arange(3)[:, None] - np.arange(4)[None, :] + 3  # _end_error's powers, [m, k]
+_LARGEST = np.finfo(float).max
 
 
 @dataclass(frozen=True)
@@ -113,33 +115,36 @@ class ControllerPoints:
         return np.max(relative, axis=1, initial=0.0)
 
 
+def schedule_pieces(schedule: Sequence[ShapedMotion]) -> Pieces:
+    """
+    Return a schedule as one Pieces: each motion's from its valid_from on.
+
+    A schedule is a list of motions of one joint, each in effect from its valid_from on (the
+    first one before that of the second): a takeover instant belongs to the motion after it
+    (to the one before it, evaluated with `left`).
+    """
+    if len(schedule) == 1:
+        return schedule[0].sampler.pieces()
+    lows = [-math.inf] + [motion.valid_from for motion in schedule[1:]]
+    highs = lows[1:] + [math.inf]
+    return Pieces.joined([motion.sampler.pieces().part(low, high)
+                          for motion, low, high in zip(schedule, lows, highs) if high > low])
+
+
 def schedule_derivatives(schedule: Sequence[ShapedMotion], times: ArrayLike, orders: int = 4,
                          left: bool = False, anchors: Optional[ArrayLike] = None) -> np.ndarray:
     """
     Evaluate a schedule: derivatives 0..orders-1 at `times` (s), shape (orders, n), exact.
 
-    A schedule is a list of motions of one joint, each in effect from its valid_from on (the
-    first one before that of the second). `left` and `anchors` choose the piece each time is
-    evaluated on, as in MotionSampler.derivatives (a takeover instant belongs to the motion
-    before it with `left`).
+    `left` and `anchors` choose the piece each time is evaluated on, as in
+    MotionSampler.derivatives (see schedule_pieces).
     """
-    times = np.atleast_1d(np.asarray(times, dtype=float))
-    anchors = times if anchors is None else np.atleast_1d(np.asarray(anchors, dtype=float))
-    if len(schedule) == 1:
-        return schedule[0].sampler.derivatives(times, orders, left, anchors)
-    which = np.searchsorted([motion.valid_from for motion in schedule[1:]], anchors,
-                            side='left' if left else 'right')
-    values = np.empty((orders, len(times)))
-    for index in np.unique(which):
-        chosen = which == index
-        values[:, chosen] = schedule[index].sampler.derivatives(times[chosen], orders, left,
-                                                                anchors[chosen])
-    return values
+    return schedule_pieces(schedule).derivatives(times, orders, left, anchors)
 
 
-def schedule_events(schedule: Sequence[ShapedMotion], start: float) -> np.ndarray:
-    """Instants after `start` where a derivative of the schedule may jump, sorted (s)."""
-    events = []
+def _schedule_events(schedule: Sequence[ShapedMotion], start: float) -> List[ArrayLike]:
+    """Return schedule_events' instants in parts, unsorted (an instant may repeat)."""
+    events: List[ArrayLike] = []
     for index, motion in enumerate(schedule):
         low = start if index == 0 else max(start, motion.valid_from)
         high = schedule[index + 1].valid_from if index + 1 < len(schedule) else math.inf
@@ -149,89 +154,141 @@ def schedule_events(schedule: Sequence[ShapedMotion], start: float) -> np.ndarra
         events.append(own[(own > low) & (own < high) & (own <= motion.end_time)])
         if index and motion.valid_from > start:
             events.append([motion.valid_from])
+    return events
+
+
+def schedule_events(schedule: Sequence[ShapedMotion], start: float) -> np.ndarray:
+    """Instants after `start` where a derivative of the schedule may jump, sorted (s)."""
+    events = _schedule_events(schedule, start)
     return np.unique(np.concatenate(events)) if events else np.zeros(0)
 
 
 def _end_error(mismatch: np.ndarray, width: np.ndarray, degree: int) -> np.ndarray:
     """Bound (4, n) on derivatives 0..3 of the polynomial taking `mismatch` (3, n) to 0."""
-    powers = width[None, None, :] ** (np.arange(3)[:, None, None] - np.arange(4)[None, :, None])
-    with np.errstate(invalid='ignore', over='ignore'):
-        return np.nan_to_num(np.einsum('mn,mk,mkn->kn', np.abs(mismatch), END_PEAKS[degree],
-                                       powers), nan=np.inf)
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        inverse = 1.0 / width
+        squared = inverse * inverse
+        # width ** (m - k) for m - k = -3..2, then [m, k]
+        powers = np.stack([squared * inverse, squared, inverse, np.ones_like(width), width,
+                           width * width])[_EXPONENTS]
+        bound = np.einsum('mn,mk,mkn->kn', np.abs(mismatch), END_PEAKS[degree], powers)
+        # nan (0 x inf) -> inf, an overflow to inf -> the largest float
+        return np.where(np.isnan(bound), np.inf, np.minimum(bound, _LARGEST))
 
 
-class _Joint:
+class _Joints:
     """
-    One joint: its intervals between events (whose ends are points) and what they carry.
+    Every joint: its intervals between its events (whose ends are points), what they carry.
 
-    `bounds` are the indices of the event points that end its intervals (the message's first
-    and last points among them); `first` and `last` its first and last own event at each (the
-    point itself where it has none).
+    One flat array for all joints (numpy passes over all of them at once): the joints' event
+    points are `entries`, grouped by joint (`joint`, in order), each the index `bounds` of
+    its point (every joint's first and last are the message's) with `first` and `last` its
+    first and last own event there (the point itself where it has none). A joint's
+    consecutive entries bound its intervals (`starts`: the entry each begins at).
     """
 
-    def __init__(self, schedule: Sequence[ShapedMotion], bounds: np.ndarray, first: np.ndarray,
-                 last: np.ndarray, points: np.ndarray) -> None:
-        self.schedule = schedule
-        limits = [motion.limits for motion in schedule]
-        self.limits = np.array([min(x.max_velocity for x in limits),
-                                min(x.max_acceleration for x in limits),
-                                min(x.max_jerk for x in limits)])
-        self.bounds = bounds
+    def __init__(self, schedules: Sequence[Sequence[ShapedMotion]], joint: np.ndarray,
+                 bounds: np.ndarray, first: np.ndarray, last: np.ndarray,
+                 points: np.ndarray) -> None:
+        count = len(schedules)
+        parts = [schedule_pieces(schedule) for schedule in schedules]
+        self.pieces = Pieces.joined(parts)
+        self._breaks = [part.breaks for part in parts]
+        self._offsets = np.cumsum([0] + [len(part.breaks) for part in parts])[:-1]
+        self.limits = np.array([[min(motion.limits.max_velocity for motion in schedule),
+                                 min(motion.limits.max_acceleration for motion in schedule),
+                                 min(motion.limits.max_jerk for motion in schedule)]
+                                for schedule in schedules]).T  # (3, joints)
+        self.end_times = np.array([schedule[-1].end_time for schedule in schedules])
+        self.joint, self.bounds = joint, bounds
         self.first, self.last = first, last
         self.times = points[bounds]
+        self.slices = np.searchsorted(joint, np.arange(count + 1))  # each joint's entries
+        self.starts = np.flatnonzero(joint[1:] == joint[:-1])  # (the entry after: its end)
+        self.interval_joint = joint[self.starts]
         # the pieces before (left) and after (right) each point, at the point
-        self.left = schedule_derivatives(schedule, self.times, _ORDERS, left=True, anchors=first)
-        self.right = schedule_derivatives(schedule, self.times, _ORDERS, anchors=last)
-        self.widths = np.diff(self.times)
-        span = np.concatenate([self.left[0], self.right[0]])
-        self.range = max(float(np.max(span) - np.min(span)), MIN_RANGE)
+        both = self.derivatives(np.concatenate([self.times, self.times]), _ORDERS,
+                                np.concatenate([first, last]), both_sides=True)
+        self.left, self.right = both[:, :len(bounds)], both[:, len(bounds):]
+        self.widths = self.times[self.starts + 1] - self.times[self.starts]
+        firsts = self.slices[:-1]
+        span = (np.maximum.reduceat(np.maximum(self.left[0], self.right[0]), firsts)
+                - np.minimum.reduceat(np.minimum(self.left[0], self.right[0]), firsts))
+        self.range = np.maximum(span, MIN_RANGE)
+
+    def derivatives(self, times: np.ndarray, orders: int, anchors: np.ndarray,
+                    left: bool = False, joints: Optional[np.ndarray] = None,
+                    both_sides: bool = False) -> np.ndarray:
+        """
+        Evaluate the joints' schedules at `times` on the pieces of `anchors`: (orders, n).
+
+        Each time is of the entry's joint (of `joints`, grouped in order, if given); with
+        `both_sides`, the first half from the left, the second from the right.
+        """
+        slices = self.slices if joints is None else np.searchsorted(
+            joints, np.arange(len(self._breaks) + 1))
+        index = np.empty(len(anchors), dtype=np.intp)
+        halves = ((0, True), (len(anchors) // 2, False)) if both_sides else ((0, left),)
+        for shift, side in halves:
+            for j, breaks in enumerate(self._breaks):
+                low, high = slices[j] + shift, slices[j + 1] + shift
+                index[low:high] = (np.searchsorted(breaks, anchors[low:high],
+                                                   side='left' if side else 'right')
+                                   - 1 + self._offsets[j])
+        return self.pieces.evaluate(index, times, orders)
 
     def acceleration_jumps(self) -> bool:
         """Whether the acceleration jumps at an event (beyond what its jerk and rounding do)."""
-        before = schedule_derivatives(self.schedule, self.first, 4, left=True)
-        after = schedule_derivatives(self.schedule, self.last, 4)
+        before = self.derivatives(self.first, 4, self.first, left=True)
+        after = self.derivatives(self.last, 4, self.last)
         # between the first and the last event of a cluster the jerk moves it too
         drift = np.maximum(np.abs(before[3]), np.abs(after[3])) * (self.last - self.first)
         jump = np.abs(before[2] - after[2]) - 2.0 * drift
-        return bool(np.any(jump > 1e-9 * self.limits[1]))
+        return bool(np.any(jump > 1e-9 * self.limits[1][self.joint]))
 
     def settle(self, degree: int) -> None:
         """Choose the piece each point carries, the corrections, the bounds (`degree`)."""
         self.degree = degree
-        left, right, widths = self.left, self.right, self.widths
-        derivative = left[degree + 1, 1:], right[degree + 1, :-1]
+        left, right, widths, starts = self.left, self.right, self.widths, self.starts
+        derivative = left[degree + 1, starts + 1], right[degree + 1, starts]
         self.peak = np.maximum(np.abs(derivative[0]), np.abs(derivative[1]))  # |f^(d+1)|
         mismatch = left[:3] - right[:3]
         if degree == CUBIC:
             mismatch[2] = 0.0  # the accelerations are not in the message
         # A correction spans its interval, or less where that would move the position by more
         # than CORRECTION_ERROR: its end is then a point of its own.
-        self.budget = CORRECTION_ERROR * self.range
-        after = self._cost(mismatch, np.append(widths, np.inf), right[1:4])
-        before = self._cost(-mismatch, np.insert(widths, 0, np.inf), left[1:4])
-        use_left = after <= before
-        use_left[0] = use_left[-1] = False  # the message's first point, the final rest
+        self.budget = CORRECTION_ERROR * self.range[self.joint]  # per entry
+        after = np.full(len(self.joint), np.inf)
+        after[starts] = widths
+        before = np.full(len(self.joint), np.inf)
+        before[starts + 1] = widths
+        limits = self.limits[:, self.joint]
+        use_left = (self._cost(mismatch, after, right[1:4], self.budget, limits)
+                    <= self._cost(-mismatch, before, left[1:4], self.budget, limits))
+        use_left[self.slices[:-1]] = use_left[self.slices[1:] - 1] = False  # first, final rest
         # from the joint's end on it rests exactly (the correction goes before its end)
-        use_left[self.last >= self.schedule[-1].end_time] = False
+        use_left[self.last >= self.end_times[self.joint]] = False
         self.state = np.where(use_left, left[:3], right[:3])
-        self.start_fix = np.where(use_left, mismatch, 0.0)[:, :-1]  # at each interval start
-        self.end_fix = np.where(use_left, 0.0, -mismatch)[:, 1:]  # ... and end
-        self.start_width = self._capped(self.start_fix, widths)
-        self.end_width = self._capped(self.end_fix, widths)
+        self.start_fix = np.where(use_left, mismatch, 0.0)[:, starts]  # at each interval start
+        self.end_fix = np.where(use_left, 0.0, -mismatch)[:, starts + 1]  # ... and end
+        budget = self.budget[starts]
+        self.start_width = self._capped(self.start_fix, widths, budget)
+        self.end_width = self._capped(self.end_fix, widths, budget)
 
-    def _capped(self, mismatch: np.ndarray, widths: np.ndarray) -> np.ndarray:
-        """Widths (<= `widths`) over which corrections of `mismatch` keep the position budget."""
+    def _capped(self, mismatch: np.ndarray, widths: np.ndarray, budget: np.ndarray
+                ) -> np.ndarray:
+        """Widths (<= `widths`) over which corrections of `mismatch` keep the `budget`."""
         capped = widths.copy()
         peaks = END_PEAKS[self.degree][:, 0]
         with np.errstate(divide='ignore'):
             for m in (1, 2):
                 size = np.abs(mismatch[m]) * peaks[m]
-                capped = np.minimum(capped, (self.budget / (3.0 * size)) ** (1.0 / m))
+                capped = np.minimum(capped, (budget / (3.0 * size)) ** (1.0 / m))
         return capped
 
     def round_widths(self, resolution: float) -> np.ndarray:
         """Put the capped corrections' ends on the time grid; return them (s), new points."""
-        starts, ends = self.times[:-1], self.times[1:]
+        starts, ends = self.times[self.starts], self.times[self.starts + 1]
         cap_start = self.start_width < self.widths
         cap_end = self.end_width < self.widths
         self.start_width = np.where(cap_start, np.maximum(
@@ -240,80 +297,97 @@ class _Joint:
             resolution, np.round(self.end_width / resolution) * resolution), self.widths)
         fix = (_end_error(self.start_fix, self.start_width, self.degree)
                + _end_error(self.end_fix, self.end_width, self.degree))
-        self.fix_bound = np.max(fix, axis=1, initial=0.0)
+        self.fix_bound = np.zeros((len(self.slices) - 1, 4))  # (joints, 4), then transposed
+        np.maximum.at(self.fix_bound, self.interval_joint, fix.T)
+        self.fix_bound = self.fix_bound.T
         # Between a point and the events merged into it (more than a resolution away) the
         # interpolation runs the piece of one side: both jerks within the limit, their
         # difference within twice it, and its integrals over the window.
-        window = np.max(np.maximum(self.times - self.first, self.last - self.times))
-        if window > resolution:
-            jerk = 2.0 * self.limits[2]
-            self.fix_bound[1:] += jerk * np.array([window ** 2, window, 1.0])
+        window = np.maximum.reduceat(np.maximum(self.times - self.first, self.last - self.times),
+                                     self.slices[:-1])
+        wide = window > resolution
+        jerk = 2.0 * self.limits[2][wide]
+        self.fix_bound[1:, wide] += jerk * np.array([window[wide] ** 2, window[wide],
+                                                     np.ones(np.count_nonzero(wide))])
         return np.concatenate([(starts + self.start_width)[cap_start],
                                (ends - self.end_width)[cap_end]])
 
-    def _cost(self, mismatch: np.ndarray, widths: np.ndarray, values: np.ndarray) -> np.ndarray:
-        """How much of the room left in v, a, j a correction of `mismatch` would take."""
-        error = _end_error(mismatch, self._capped(mismatch, widths), self.degree)[1:]
-        limits = self.limits[:, None]
+    def _cost(self, mismatch: np.ndarray, widths: np.ndarray, values: np.ndarray,
+              budget: np.ndarray, limits: np.ndarray) -> np.ndarray:
+        """How much of the room left in v, a, j (`limits`) a correction of `mismatch` takes."""
+        error = _end_error(mismatch, self._capped(mismatch, widths, budget), self.degree)[1:]
         with np.errstate(invalid='ignore'):
             room = np.maximum(limits - np.abs(values), 0.0) + LIMIT_ERROR * limits
-            ratio = np.nan_to_num(error / room, nan=0.0)  # nan: an unbounded limit
+            # nan (an unbounded limit) -> 0, inf -> the largest float
+            ratio = np.fmin(np.fmax(error / room, 0.0), _LARGEST)
         return np.max(ratio, axis=0)
 
     def spacing(self) -> np.ndarray:
         """Return the widest distance (s) between points inside each interval (error bound)."""
-        tolerances = np.concatenate([[POSITION_ERROR * self.range], LIMIT_ERROR * self.limits])
+        joint = self.interval_joint
+        tolerances = np.concatenate([POSITION_ERROR * self.range[joint][None],
+                                     LIMIT_ERROR * self.limits[:, joint]])
         count = 3 if self.degree == CUBIC else 4  # (the cubic's jerk is not bounded)
         widths = np.full(len(self.peak), np.inf)
         power = self.degree + 1
-        with np.errstate(divide='ignore'):
+        with np.errstate(divide='ignore', invalid='ignore'):
             for k in range(count):
-                if 0.0 < tolerances[k] < np.inf:
-                    widths = np.minimum(widths, (tolerances[k] / (PEANO[self.degree][k]
-                                                                  * self.peak))
-                                        ** (1.0 / (power - k)))
+                tolerance = tolerances[k]
+                width = (tolerance / (PEANO[self.degree][k] * self.peak)) ** (1.0 / (power - k))
+                widths = np.minimum(widths, np.where((0.0 < tolerance) & (tolerance < np.inf),
+                                                     width, np.inf))
         return widths
 
-    def evaluate(self, times: np.ndarray, interval: np.ndarray) -> np.ndarray:
-        """Position, velocity, acceleration at `times` inside `interval`: piece + corrections."""
-        values = schedule_derivatives(self.schedule, times, 3)
-        zero = np.zeros(len(times))
+    def gap_intervals(self) -> np.ndarray:
+        """Return (joints, gaps): the interval of each joint each gap between events is in."""
+        spans = self.bounds[self.starts + 1] - self.bounds[self.starts]
+        return np.repeat(np.arange(len(self.starts)), spans).reshape(len(self.slices) - 1, -1)
+
+    def evaluate(self, joints: np.ndarray, times: np.ndarray, interval: np.ndarray
+                 ) -> np.ndarray:
+        """Position, velocity, acceleration of `joints` (grouped) at `times` in `interval`."""
+        values = self.derivatives(times, 3, times, joints=joints)
+        zero = np.zeros(len(self.starts))
         for fix, widths, from_start in ((self.start_fix, self.start_width, True),
                                         (self.end_fix, self.end_width, False)):
-            fix, widths = fix[:, interval], widths[interval]
             if not fix.any():
                 continue
             # from the interval's start (or to its end), zero beyond its width
             if from_start:
-                local = times - self.times[interval]
+                local = times - self.times[self.starts][interval]
                 coefficients = interpolant(self.degree, -fix[0], fix[1], fix[2], zero, zero,
                                            widths)
                 coefficients[:, 0] = fix[0]
             else:
-                local = times - (self.times[interval + 1] - widths)
+                local = times - (self.times[self.starts + 1] - widths)[interval]
                 coefficients = interpolant(self.degree, fix[0], zero, zero, fix[1], fix[2],
                                            widths)
-            within = (local >= 0.0) & (local <= widths)
-            values[:, within] += derivatives_at(coefficients[within], local[within], 3)
+            within = (local >= 0.0) & (local <= widths[interval]) & fix.any(axis=0)[interval]
+            values[:, within] += polynomial_derivatives(coefficients[interval[within]],
+                                                        local[within], 3)
         return values
 
-    def interpolation_bound(self, interval: np.ndarray, spacing: np.ndarray) -> np.ndarray:
-        """Bound (4,) on the interpolation error over segments of `spacing` in `interval`."""
-        peak = self.peak[interval] if len(self.peak) else np.zeros(len(interval))
+    def interpolation_bound(self, intervals: np.ndarray, segment: np.ndarray) -> np.ndarray:
+        """Bound (4, joints) on the interpolation error over `segment` in `intervals`."""
         powers = self.degree + 1 - np.arange(4)
-        bound = PEANO[self.degree][:, None] * peak * spacing ** powers[:, None]
+        bound = (PEANO[self.degree][:, None, None] * self.peak[intervals]
+                 * segment ** powers[:, None, None])  # (4, joints, segments)
         if self.degree == CUBIC:
             bound[3] = np.inf
-        return np.max(bound, axis=1, initial=0.0)
+        return np.max(bound, axis=2, initial=0.0)
 
 
 def _grid(schedules: Sequence[Sequence[ShapedMotion]], start: float, end: float,
           resolution: float):
     """Lay out the event points: (ticks, the joints with their intervals, clusters' last)."""
-    own = [schedule_events(schedule, start) for schedule in schedules]
-    own = [events[events <= end] for events in own]
-    joined = np.concatenate([[start], *own, [end]])
-    owner = np.concatenate([[-1], *[np.full(len(e), j) for j, e in enumerate(own)], [-1]])
+    # every joint's events (an instant of a joint may repeat: it joins its own cluster)
+    own = [(j, events) for j, schedule in enumerate(schedules)
+           for events in _schedule_events(schedule, start)]
+    joined = np.concatenate([[start], *(events for _, events in own), [end]])
+    owner = np.repeat([-1] + [j for j, _ in own] + [-1],
+                      [1] + [len(events) for _, events in own] + [1])
+    kept = joined <= end
+    joined, owner = joined[kept], owner[kept]
     order = np.argsort(joined, kind='stable')
     joined, owner = joined[order], owner[order]
     cluster = np.concatenate([[0], np.cumsum(np.diff(joined) > MERGE)])
@@ -325,19 +399,20 @@ def _grid(schedules: Sequence[Sequence[ShapedMotion]], start: float, end: float,
     if count > 1:  # the final point: every joint at rest
         ticks[-1] = max(int(math.ceil((end - start) / resolution - 1e-6)), ticks[-2] + 1)
     points = start + ticks * resolution
-    joints = []
-    for j, schedule in enumerate(schedules):
-        mine = np.flatnonzero(owner == j)
-        bounds = np.unique(np.concatenate([[0, count - 1], cluster[mine]]))
-        at = np.searchsorted(bounds, cluster[mine])
-        first = np.full(len(bounds), np.inf)
-        last = np.full(len(bounds), -np.inf)
-        np.minimum.at(first, at, joined[mine])
-        np.maximum.at(last, at, joined[mine])
-        first = np.where(np.isfinite(first), first, points[bounds])
-        last = np.where(np.isfinite(last), last, points[bounds])
-        joints.append(_Joint(schedule, bounds, first, last, points))
-    return ticks, joints, joined[lasts]
+    # every joint's entries: its own events' clusters, the message's first and last points
+    mine = owner >= 0
+    ends = np.arange(len(schedules)) * count
+    keys, at = np.unique(np.concatenate([owner[mine] * count + cluster[mine], ends,
+                                         ends + count - 1]), return_inverse=True)
+    at = at.ravel()[:np.count_nonzero(mine)]
+    joint, bounds = keys // count, keys % count
+    first = np.full(len(keys), np.inf)
+    last = np.full(len(keys), -np.inf)
+    np.minimum.at(first, at, joined[mine])
+    np.maximum.at(last, at, joined[mine])
+    first = np.where(np.isfinite(first), first, points[bounds])
+    last = np.where(np.isfinite(last), last, points[bounds])
+    return ticks, _Joints(schedules, joint, bounds, first, last, points), joined[lasts]
 
 
 def controller_points(schedules: Sequence[Sequence[ShapedMotion]], start: float,
@@ -352,27 +427,24 @@ def controller_points(schedules: Sequence[Sequence[ShapedMotion]], start: float,
     schedules = [list(schedule) for schedule in schedules]
     end = max(start, max(schedule[-1].end_time for schedule in schedules))
     ticks, joints, cluster_ends = _grid(schedules, start, end, resolution)
-    cubic = (all(math.isinf(joint.limits[2]) for joint in joints)
-             and any(joint.acceleration_jumps() for joint in joints))
+    cubic = bool(np.all(np.isinf(joints.limits[2]))) and joints.acceleration_jumps()
     degree = CUBIC if cubic else QUINTIC
-    for joint in joints:
-        joint.settle(degree)
+    joints.settle(degree)
 
     # Points inside the gaps between event points, where a piece needs them.
     gaps = np.diff(ticks) * resolution
-    widest = np.full(len(gaps), np.inf)
-    for joint in joints:
-        inside = np.searchsorted(joint.bounds, np.arange(len(gaps)), side='right') - 1
-        widest = np.minimum(widest, joint.spacing()[inside])
+    inside = joints.gap_intervals()  # (joints, gaps)
+    widest = np.min(joints.spacing()[inside], axis=0, initial=np.inf)
     with np.errstate(divide='ignore', invalid='ignore'):
-        pieces = np.nan_to_num(np.ceil(gaps / widest), nan=1.0, posinf=1.0)
+        pieces = np.ceil(gaps / widest)
+    pieces = np.where(np.isfinite(pieces), pieces, 1.0)
     pieces = np.maximum(1, np.minimum(pieces, gaps // MIN_SPACING)).astype(np.int64)
     added = pieces - 1
     gap = np.repeat(np.arange(len(gaps)), added)  # the gap of each added point
     rank = np.arange(len(gap)) - np.repeat(np.cumsum(added) - added, added) + 1
     extra = ticks[gap] + np.rint(rank / pieces[gap] * (ticks[gap + 1] - ticks[gap])
                                  ).astype(np.int64)
-    caps = np.concatenate([joint.round_widths(resolution) for joint in joints])
+    caps = joints.round_widths(resolution)
     extra = np.concatenate([extra, np.rint((caps - start) / resolution).astype(np.int64)])
     # never among the events of a cluster (the piece there is the one after its last event)
     cluster = np.searchsorted(ticks, extra, side='right') - 1
@@ -382,18 +454,17 @@ def controller_points(schedules: Sequence[Sequence[ShapedMotion]], start: float,
     segment = np.diff(times)
     base = np.searchsorted(ticks, all_ticks, side='right') - 1  # event point at or before
 
-    states = np.empty((3, len(times), len(joints)))
-    bound = np.zeros((4, len(joints)))
-    for j, joint in enumerate(joints):
-        interval = np.searchsorted(joint.bounds, base, side='right') - 1
-        on_bound = np.zeros(len(times), dtype=bool)
-        on_bound[np.searchsorted(all_ticks, ticks[joint.bounds])] = True
-        states[:, on_bound, j] = joint.state
-        states[:, ~on_bound, j] = joint.evaluate(times[~on_bound], interval[~on_bound])
-        bound[:, j] = joint.interpolation_bound(interval[:-1], segment) + joint.fix_bound
+    states = np.empty((3, len(times), len(schedules)))
+    on_bound = np.zeros((len(schedules), len(times)), dtype=bool)
+    at = np.searchsorted(all_ticks, ticks[joints.bounds])
+    on_bound[joints.joint, at] = True
+    states[:, at, joints.joint] = joints.state
+    joint, point = np.nonzero(~on_bound)  # (grouped by joint)
+    states[:, point, joint] = joints.evaluate(joint, times[point], inside[joint, base[point]])
+    bound = (joints.interpolation_bound(inside[:, base[:-1]], segment) + joints.fix_bound)
     states[1:, -1, :] = 0.0  # at rest (exactly so in the motions; rounding aside)
     return ControllerPoints(offsets_ns=all_ticks, times=times, positions=states[0],
                             velocities=states[1],
                             accelerations=None if cubic else states[2], degree=degree,
                             error_bound=bound,
-                            scale=np.array([[joint.range, *joint.limits] for joint in joints]).T)
+                            scale=np.concatenate([joints.range[None], joints.limits]))

@@ -32,7 +32,7 @@ A polynomial whose data are zero but at one end, (dp, dv, da) there, is dp b_0(s
 from __future__ import annotations
 
 import math
-from typing import Optional
+from typing import Optional, Tuple
 
 import numpy as np
 from numpy.polynomial import Polynomial
@@ -50,6 +50,9 @@ _CUBIC = np.array([[0.0, 1.0, 0.0, 0.0, 0.0],
                    [0.0, 0.0, 0.0, 0.0, 0.0],
                    [0.0, 0.0, 0.0, 0.0, 0.0]])
 _LINEAR = np.array([[1.0, 0.0, 0.0, 0.0, 0.0]] + [[0.0] * 5] * 4)
+
+_FALLING = [np.array([math.perm(n, order) for n in range(order, 6)], dtype=float)
+            for order in range(6)]  # n! / (n - order)!: the order-th derivative's factors
 
 LINEAR, CUBIC, QUINTIC = 1, 3, 5
 """Interpolation degrees: positions only; with velocities; with velocities and accelerations."""
@@ -75,6 +78,34 @@ def interpolant(degree: int, delta: np.ndarray, v0: np.ndarray, a0: np.ndarray,
     return np.concatenate([np.zeros(delta.shape + (1,)), normalised / powers], axis=-1)
 
 
+def _data(positions: ArrayLike, velocities: Optional[ArrayLike],
+          accelerations: Optional[ArrayLike]) -> Tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """Return the degree the fields give and positions, velocities, accelerations (or 0)."""
+    positions = np.asarray(positions, dtype=float)
+    zeros = np.zeros_like(positions)
+    degree = QUINTIC if accelerations is not None else CUBIC if velocities is not None else LINEAR
+    v = zeros if velocities is None else np.asarray(velocities, dtype=float)
+    a = zeros if accelerations is None else np.asarray(accelerations, dtype=float)
+    return degree, positions, v, a
+
+
+def polynomial_derivatives(coefficients: np.ndarray, u: np.ndarray, orders: int
+                           ) -> np.ndarray:
+    """
+    Return derivatives 0..orders-1 of polynomials at `u`, by Horner: (orders, ...).
+
+    `coefficients` (..., 6) are ascending, `u` broadcasts with their leading axes.
+    """
+    values = []
+    for order in range(orders):
+        chosen = coefficients[..., order:] * _FALLING[order]
+        value = chosen[..., -1]
+        for index in range(chosen.shape[-1] - 2, -1, -1):
+            value = value * u + chosen[..., index]
+        values.append(value)
+    return np.stack(values)
+
+
 def interpolate(times: ArrayLike, positions: ArrayLike, velocities: Optional[ArrayLike],
                 accelerations: Optional[ArrayLike], at: ArrayLike, orders: int = 3
                 ) -> np.ndarray:
@@ -88,12 +119,8 @@ def interpolate(times: ArrayLike, positions: ArrayLike, velocities: Optional[Arr
     Shape (orders, len(at), joints), derivatives 0..orders-1 (orders <= 6).
     """
     times = np.asarray(times, dtype=float)
-    positions = np.asarray(positions, dtype=float)
+    degree, positions, v, a = _data(positions, velocities, accelerations)
     at = np.asarray(at, dtype=float)
-    zeros = np.zeros_like(positions)
-    degree = QUINTIC if accelerations is not None else CUBIC if velocities is not None else LINEAR
-    v = zeros if velocities is None else np.asarray(velocities, dtype=float)
-    a = zeros if accelerations is None else np.asarray(accelerations, dtype=float)
     out = np.zeros((orders, len(at), positions.shape[1]))
     segment = np.searchsorted(times, at, side='right') - 1
     inside = (segment >= 0) & (segment < len(times) - 1)
@@ -104,14 +131,7 @@ def interpolate(times: ArrayLike, positions: ArrayLike, velocities: Optional[Arr
         c[..., 0] = positions[:-1]
         k = segment[inside]
         u = (at[inside] - times[k])[:, None]
-        for order in range(orders):
-            # Horner on the order-th derivative's coefficients
-            chosen = c[k, :, order:] * np.array([math.perm(n, order) for n in range(order, 6)],
-                                                dtype=float)
-            value = chosen[..., -1]
-            for index in range(chosen.shape[-1] - 2, -1, -1):
-                value = value * u + chosen[..., index]
-            out[order, inside] = value
+        out[:, inside] = polynomial_derivatives(c[k], u, orders)
     for mask, index in ((segment < 0, 0), (segment >= len(times) - 1, len(times) - 1)):
         out[0, mask] = positions[index]
         if orders > 1:
@@ -119,6 +139,27 @@ def interpolate(times: ArrayLike, positions: ArrayLike, velocities: Optional[Arr
         if orders > 2:
             out[2, mask] = a[index]
     return out
+
+
+def interpolate_segments(times: ArrayLike, positions: ArrayLike,
+                         velocities: Optional[ArrayLike], accelerations: Optional[ArrayLike],
+                         fractions: ArrayLike) -> np.ndarray:
+    """
+    Return the controller's interpolated positions at `fractions` of every segment.
+
+    The fields as in `interpolate`; `fractions` (f,) in [0, 1): the instants times[i] +
+    fraction (times[i + 1] - times[i]). The polynomial of `interpolate` in s = fraction,
+    p_i + sum_k c_k s^k (COEFFICIENTS from the end data), for every segment in one matrix
+    product (equal to `interpolate` to rounding). Shape (n - 1, f, joints).
+    """
+    times = np.asarray(times, dtype=float)
+    degree, positions, v, a = _data(positions, velocities, accelerations)
+    fractions = np.asarray(fractions, dtype=float)
+    h = np.diff(times)[:, None]
+    data = np.stack([positions[1:] - positions[:-1], v[:-1] * h, a[:-1] * (h * h), v[1:] * h,
+                     a[1:] * (h * h)], axis=1)  # (n - 1, 5, joints)
+    basis = (fractions[:, None] ** np.arange(1, 6)) @ COEFFICIENTS[degree]  # (f, 5)
+    return positions[:-1, None, :] + basis @ data
 
 
 def _peak_on_unit(polynomial: Polynomial) -> float:

@@ -22,13 +22,12 @@ from __future__ import annotations
 
 from bisect import bisect_right
 import math
-from typing import List, Optional, Protocol, Tuple
+from typing import List, Optional, Protocol, Sequence, Tuple
 import weakref
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .reference import DEGREE, derivatives_at
 from .smoothing import MAX_ORDERS, SmoothingFilter
 
 PHI_TERMS = 16
@@ -73,6 +72,119 @@ def phi_3_to_6(x: float) -> Tuple[float, float, float, float]:
     phi5 = 1.0 / 120.0 + x * phi6
     phi4 = 1.0 / 24.0 + x * phi5
     return 1.0 / 6.0 + x * phi4, phi4, phi5, phi6
+
+
+def taylor_derivatives(rows: np.ndarray, tau: np.ndarray, decays: ArrayLike,
+                       orders: int) -> np.ndarray:
+    """
+    Return derivatives 0..orders-1 (orders <= MAX_ORDERS) of Taylor data at `tau`: (orders, n).
+
+    `rows` (n, 7) are Row data about expansion points, `tau` (n,) the times from them (s),
+    `decays` the smoothing decay s (1/s) of each (or one for all): exact for |s tau| <= 1.
+    Derivatives 0..3 are SampleTable.state's arithmetic on arrays (equal to it bitwise).
+    """
+    a0, a1, a2, a3, a4, a5, b = rows.T
+    decays = np.asarray(decays, dtype=float)
+    if decays.any():
+        x = -decays * tau
+        phi3, phi4, phi5, phi6 = phi_3_to_6(x)
+        phi2 = 0.5 + x * phi3  # phi_k(x) = 1 / k! + x phi_(k+1)(x); phi_0 = e^x
+        phi1 = 1.0 + x * phi2
+        phi0 = 1.0 + x * phi1
+    else:
+        phi0, phi1, phi2, phi3, phi4, phi5, phi6 = (1.0 / math.factorial(k) for k in range(7))
+    t2 = tau * tau
+    t3 = t2 * tau
+    # the polynomial part (its 6th derivative is 0), then b tau^6 phi_6(-s tau) and the
+    # derivatives of the latter, tau^(6-k) phi_(6-k)(-s tau)
+    values = np.empty((orders, len(tau)))
+    values[0] = (a0 + tau * (a1 + tau * (a2 + tau * (a3 + tau * (a4 + tau * a5))))
+                 + b * t3 * t3 * phi6)
+    if orders > 1:
+        values[1] = (a1 + tau * (2.0 * a2 + tau * (3.0 * a3 + tau * (4.0 * a4 + tau * 5.0 * a5)))
+                     + b * t2 * t3 * phi5)
+    if orders > 2:
+        values[2] = (2.0 * a2 + tau * (6.0 * a3 + tau * (12.0 * a4 + tau * 20.0 * a5))
+                     + b * t2 * t2 * phi4)
+    if orders > 3:
+        values[3] = 6.0 * a3 + tau * (24.0 * a4 + tau * 60.0 * a5) + b * t3 * phi3
+    if orders > 4:
+        values[4] = 24.0 * a4 + tau * 120.0 * a5 + b * t2 * phi2
+    if orders > 5:
+        values[5] = 120.0 * a5 + b * tau * phi1
+    if orders > 6:
+        values[6] = b * phi0
+    return values
+
+
+class Pieces:
+    """
+    A function of time (a motion, a schedule of motions) as analytic pieces, in arrays.
+
+    Piece p holds from `breaks[p]` on (`breaks` (P,) non-decreasing, the first -inf): Taylor
+    data `rows` (P, 7) about `centers` (P,) with decay `decays` (P,), or, where `rest` (P,) is
+    set, the constant rows[p, 0] (a motion's rest before its first interval and from its end
+    on). Right-continuous: a break belongs to the piece from it on, or with `left` to the one
+    before it.
+    """
+
+    __slots__ = ('breaks', 'rows', 'centers', 'decays', 'rest')
+
+    def __init__(self, breaks: np.ndarray, rows: np.ndarray, centers: np.ndarray,
+                 decays: np.ndarray, rest: np.ndarray) -> None:
+        self.breaks, self.rows, self.centers = breaks, rows, centers
+        self.decays, self.rest = decays, rest
+
+    @classmethod
+    def of_intervals(cls, starts: np.ndarray, centers: np.ndarray, rows: np.ndarray,
+                     decay: float, end_time: float, start: float, goal: float) -> 'Pieces':
+        """Return a motion's pieces: rest at `start`, its intervals, rest at `goal` from end."""
+        kept = int(np.searchsorted(starts, end_time, side='left'))  # (starts < end_time)
+        rests = np.zeros((2, rows.shape[1]))
+        rests[:, 0] = start, goal
+        rest = np.zeros(kept + 2, dtype=bool)
+        rest[[0, -1]] = True
+        return cls(np.concatenate([[-math.inf], starts[:kept], [end_time]]),
+                   np.concatenate([rests[:1], rows[:kept], rests[1:]]),
+                   np.concatenate([[0.0], centers[:kept], [0.0]]),
+                   np.full(kept + 2, float(decay)), rest)
+
+    @classmethod
+    def joined(cls, parts: Sequence['Pieces']) -> 'Pieces':
+        """Return the pieces of `parts` one after the other (their breaks as they are)."""
+        return cls(*(np.concatenate([getattr(part, name) for part in parts])
+                     for name in cls.__slots__))
+
+    def part(self, low: float, high: float) -> 'Pieces':
+        """Return the pieces in effect from `low` (its first break) until `high` (s)."""
+        first = int(np.searchsorted(self.breaks, low, side='right')) - 1
+        end = int(np.searchsorted(self.breaks, high, side='left'))
+        breaks = self.breaks[first:end].copy()
+        breaks[:1] = low
+        return Pieces(breaks, self.rows[first:end], self.centers[first:end],
+                      self.decays[first:end], self.rest[first:end])
+
+    def locate(self, anchors: np.ndarray, left: bool = False) -> np.ndarray:
+        """Return the piece of each anchor (s): the one from it on, or with `left` up to it."""
+        return np.searchsorted(self.breaks, anchors, side='left' if left else 'right') - 1
+
+    def evaluate(self, index: np.ndarray, times: np.ndarray, orders: int) -> np.ndarray:
+        """Return derivatives 0..orders-1 of pieces `index` at `times` (s): (orders, n)."""
+        tau = np.where(self.rest[index], 0.0, times - self.centers[index])
+        return taylor_derivatives(self.rows[index], tau, self.decays[index], orders)
+
+    def derivatives(self, times: ArrayLike, orders: int = 4, left: bool = False,
+                    anchors: Optional[ArrayLike] = None) -> np.ndarray:
+        """
+        Return derivatives 0..orders-1 (orders <= MAX_ORDERS) at `times`: (orders, n).
+
+        Each time on the piece of its anchor (by default the time itself), see `locate`.
+        """
+        if not 1 <= orders <= MAX_ORDERS:
+            raise ValueError(f'orders must be 1..{MAX_ORDERS}, got {orders}')
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        anchors = times if anchors is None else np.atleast_1d(np.asarray(anchors, dtype=float))
+        return self.evaluate(self.locate(anchors, left), times, orders)
 
 
 class SampleTable:
@@ -156,11 +268,12 @@ class MotionSampler(SampleTable):
     `table()` computes all of them at once. It agrees with ShapedMotion.evaluate to rounding.
     """
 
-    __slots__ = ('_motion', '_source')
+    __slots__ = ('_motion', '_source', '_row_array', '_pieces')
 
     def __init__(self, motion: SampledMotion, starts: List[float], centers: List[float],
                  rows: Optional[List[Optional[Row]]] = None,
-                 source: Optional[Tuple[SampledMotion, float, float]] = None) -> None:
+                 source: Optional[Tuple[SampledMotion, float, float]] = None,
+                 row_array: Optional[np.ndarray] = None) -> None:
         super().__init__(starts, centers, rows if rows is not None else [None] * len(centers),
                          float(motion.smoothing.decay) if motion.smoothing else 0.0,
                          float(motion.end_time), (float(motion.start_position), 0.0, 0.0, 0.0),
@@ -172,6 +285,9 @@ class MotionSampler(SampleTable):
         # (lead, ratio, offset): this motion is offset + ratio x lead (image), whose sampler
         # has the same intervals; held strongly (the lead refers to nothing of this motion)
         self._source = source
+        # every row as an array (rows shared with a delayed copy: so is this), then Pieces
+        self._row_array = row_array
+        self._pieces: Optional[Pieces] = None
 
     @classmethod
     def of(cls, motion: SampledMotion) -> 'MotionSampler':
@@ -189,7 +305,8 @@ class MotionSampler(SampleTable):
     def delayed(self, motion: SampledMotion, delay: float) -> 'MotionSampler':
         """Return the sampler of `motion`, this sampler's motion started `delay` s later."""
         return MotionSampler(motion, [start + delay for start in self._starts],
-                             [center + delay for center in self._centers], self._rows)
+                             [center + delay for center in self._centers], self._rows,
+                             row_array=self._row_array)
 
     def image(self, motion: SampledMotion, lead: SampledMotion, ratio: float,
               offset: float) -> 'MotionSampler':
@@ -228,6 +345,20 @@ class MotionSampler(SampleTable):
         self._taylor([index])
         return self._rows[index]
 
+    def pieces(self) -> 'Pieces':
+        """Return the motion as Pieces (every interval's Taylor data computed, then kept)."""
+        if self._pieces is None:
+            if self._row_array is None:
+                missing = [index for index, row in enumerate(self._rows) if row is None]
+                if missing:
+                    self._taylor(missing)
+                self._row_array = np.array(self._rows, dtype=float).reshape(-1, 7)
+            self._pieces = Pieces.of_intervals(np.array(self._starts, dtype=float),
+                                               np.array(self._centers, dtype=float),
+                                               self._row_array, self.decay, self.end_time,
+                                               self.start_sample[0], self.end_sample[0])
+        return self._pieces
+
     def derivatives(self, times: ArrayLike, orders: int = 4, left: bool = False,
                     anchors: Optional[ArrayLike] = None) -> np.ndarray:
         """
@@ -238,40 +369,9 @@ class MotionSampler(SampleTable):
         the anchor on (right-continuous, as `state`), or with `left` the one up to it, which
         gives the limit from the left at an event; a piece evaluated a little outside its
         interval is its analytic continuation. Anchors before the first interval or from
-        `end_time` on (after it, with `left`) give the rest there.
+        `end_time` on (after it, with `left`) give the rest there (Pieces).
         """
-        if not 1 <= orders <= MAX_ORDERS:
-            raise ValueError(f'orders must be 1..{MAX_ORDERS}, got {orders}')
-        times = np.asarray(times, dtype=float)
-        anchors = times if anchors is None else np.asarray(anchors, dtype=float)
-        index = np.searchsorted(self._starts, anchors, side='left' if left else 'right') - 1
-        after = anchors > self.end_time if left else anchors >= self.end_time
-        inside = (index >= 0) & ~after
-        values = np.zeros((orders, len(times)))
-        values[0] = np.where(after, self.end_sample[0], self.start_sample[0])
-        if not inside.any():
-            return values
-        used = index[inside]
-        missing = sorted({i for i in used.tolist() if self._rows[i] is None})
-        if missing:
-            self._taylor(missing)
-        rows = np.array([self._rows[i] for i in used.tolist()])  # a_0..a_5, then b
-        tau = times[inside] - np.asarray(self._centers)[used]
-        # the polynomial part (its 6th derivative is 0), then b tau^6 phi_6(-s tau) and the
-        # derivatives of the latter, tau^(6-k) phi_(6-k)(-s tau)
-        polynomial = derivatives_at(rows[:, :DEGREE + 1], tau, min(orders, DEGREE + 1))
-        values[:min(orders, DEGREE + 1), inside] = polynomial
-        if self.decay:
-            x = -self.decay * tau
-            phis = [None] * 7  # phi_k(x) = 1 / k! + x phi_(k+1)(x); phi_0 = e^x
-            phis[3:] = phi_3_to_6(x)
-            for k in (2, 1, 0):
-                phis[k] = 1.0 / math.factorial(k) + x * phis[k + 1]
-        else:
-            phis = [1.0 / math.factorial(k) for k in range(7)]
-        for order in range(orders):
-            values[order, inside] += rows[:, 6] * tau ** (6 - order) * phis[6 - order]
-        return values
+        return self.pieces().derivatives(times, orders, left, anchors)
 
     def table(self) -> SampleTable:
         """Return a SampleTable with the Taylor data of every interval (computed at once)."""

@@ -31,7 +31,7 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 
 from .controller_points import ControllerPoints
-from .hermite import interpolate
+from .hermite import interpolate_segments
 from .limits import JointLimits, Mode
 from .methods import MotionPlanner
 from .reference import PiecewiseReference
@@ -231,9 +231,9 @@ def distance_from_line(positions: np.ndarray, start: np.ndarray, goal: np.ndarra
     length = float(direction @ direction)
     if length == 0.0:
         return float(np.max(np.linalg.norm(positions - start, axis=1), initial=0.0))
-    s = np.clip((positions - start) @ direction / length, 0.0, 1.0)
-    nearest = start + s[:, None] * direction
-    return float(np.max(np.linalg.norm(positions - nearest, axis=1), initial=0.0))
+    offsets = positions - start
+    away = offsets - np.clip(offsets @ direction / length, 0.0, 1.0)[:, None] * direction
+    return math.sqrt(np.max(np.einsum('ij,ij->i', away, away), initial=0.0))
 
 
 def points_path_deviation(points: ControllerPoints, per_segment: int = 16) -> float:
@@ -241,16 +241,16 @@ def points_path_deviation(points: ControllerPoints, per_segment: int = 16) -> fl
     Return the largest distance of the controller's interpolation of `points` from its chord.
 
     The chord is the segment from the first point's positions to the last one's; the
-    interpolation (hermite.interpolate) is taken at the points and `per_segment` instants
-    per segment between them.
+    interpolation (hermite.interpolate_segments) is taken at the points and `per_segment`
+    instants per segment between them.
     """
     fractions = np.linspace(0.0, 1.0, per_segment + 1)[:-1]
-    times = points.times
-    instants = np.append((times[:-1, None] + np.diff(times)[:, None] * fractions).ravel(),
-                         times[-1])
-    path = interpolate(times, points.positions, points.velocities, points.accelerations,
-                       instants, orders=1)[0]
-    return distance_from_line(path, points.positions[0], points.positions[-1])
+    positions = points.positions
+    within = interpolate_segments(points.times, positions, points.velocities,
+                                  points.accelerations, fractions)
+    return max(distance_from_line(within.reshape(-1, positions.shape[1]), positions[0],
+                                  positions[-1]),
+               distance_from_line(positions[-1:], positions[0], positions[-1]))
 
 
 def path_deviation(motions: Sequence[ShapedMotion], starts: Sequence[float],
