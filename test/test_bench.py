@@ -59,6 +59,9 @@ def test_core_figures(report):
         assert with_table['n'] == core['plan'][method]['n']
         assert with_table['min_s'] >= core['plan'][method]['min_s']
         check_stats(core['sample'][method]['at_rest'], f'sample at rest {method}')
+    assert set(core['build']) == {bench.BUILD_METHOD}
+    check_stats(core['build'][bench.BUILD_METHOD], 'build ~/planned_trajectory')
+    assert core['build'][bench.BUILD_METHOD]['points'] >= 2
     simulator = core['simulator']
     check_stats(simulator, 'simulator')
     for key in ('simulated_s', 'wall_s', 'real_time_factor'):
@@ -69,7 +72,8 @@ def test_core_figures(report):
 def test_targets_and_no_ros(report):
     assert report['ros'] is None
     names = [row['name'] for row in report['targets']]
-    assert len(names) == 2 * len(bench.PLAN_METHODS) + 2  # + the p99 of damped_jerk+zv
+    # + the p99 of damped_jerk+zv, the ~/planned_trajectory build
+    assert len(names) == 2 * len(bench.PLAN_METHODS) + 3
     for row in report['targets']:
         assert positive(row['value']) and positive(row['target']), row
         assert isinstance(row['met'], bool), row
@@ -80,6 +84,7 @@ def test_text_report(report):
     assert 'machine:' in text and 'targets' in text
     for method in bench.PLAN_METHODS:
         assert f'plan goal, {method}' in text
+    assert f'build ~/planned_trajectory (planner process), {bench.BUILD_METHOD}' in text
 
 
 def test_params_file_for_the_node():

@@ -9,6 +9,9 @@ Core (in this process, no ROS):
 - sampling one setpoint for the 6 joints (ShapedMotion.state_at at one time per joint, as the
   node's timer does), all joints moving;
 - replanning one moving joint (ShapedMotion.replanned);
+- building ~/planned_trajectory in the node's planner process after a plan from rest
+  (PlanningService.build: the controller points of the 6 joints, their message, error bound
+  and path deviation), for damped_jerk+zv;
 - the real-time factor of StreamingSimulator for 6 joints x 3 modes fed at 1 kHz.
 
 ROS (`--ros`, separate processes and real DDS): the INSTALLED trajectory_generator (found as
@@ -72,6 +75,7 @@ TARGETS = {
     'plan_median_s': 1e-3,
     'plan_p99_s': 3e-3,  # damped_jerk+zv
     'sample_median_s': 20e-6,
+    'build_median_s': 2e-3,  # ~/planned_trajectory in the planner process
     'simulator_rtf': 20.0,
     'latency_p99_s': 5e-3,
     'late_share': 0.01,  # received
@@ -131,13 +135,19 @@ class Settings:
     plan: Budget
     sample: Budget
     replan: Budget
+    build: Budget
     simulated_seconds: float
 
 
 FULL = Settings(plan=Budget(20, 2000, 8.0), sample=Budget(300, 100000, 3.0),
-                replan=Budget(20, 2000, 5.0), simulated_seconds=20.0)
+                replan=Budget(20, 2000, 5.0), build=Budget(20, 1000, 5.0),
+                simulated_seconds=20.0)
 QUICK = Settings(plan=Budget(3, 200, 0.3), sample=Budget(50, 5000, 0.2),
-                 replan=Budget(3, 200, 0.3), simulated_seconds=2.0)
+                 replan=Budget(3, 200, 0.3), build=Budget(3, 200, 0.3), simulated_seconds=2.0)
+BUILD_METHOD = 'damped_jerk+zv'
+"""Method of the ~/planned_trajectory build benchmark (the node's usual profile)."""
+BUILD_DELAY = 2e-3
+"""s: how much later than planned the stream starts a plan from rest (when it is ready)."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -307,6 +317,53 @@ def bench_replan(method: str, budget: Budget, motions: Optional[Sequence[Any]] =
     return stats(_repeat(replan, budget))
 
 
+def bench_build(method: str, budget: Budget) -> Dict[str, Any]:
+    """
+    Time building ~/planned_trajectory after a plan from rest: PlanningService.build.
+
+    Each repetition plans a goal for every joint from rest (PlanningService.plan, not timed;
+    synchronization none), then times the build the stream asks for: every joint's schedule
+    the motion just planned, started BUILD_DELAY later (a delayed MotionRef, as the stream
+    starts a plan from rest), from its start on. `points`: the messages' number of points.
+    """
+    from ..nodes.planner_process import (BuildRequest, PlannedMotion, PlanningService,
+                                         PlanRequest, Setup, WorkItem)
+    names = tuple(joint.name for joint in JOINTS)
+    chain = dict(zip(names, planners(method)))
+    service = PlanningService()
+    service.handle(Setup(1, names, chain))
+    durations: List[float] = []
+    points: List[int] = []
+    clock = time.perf_counter_ns
+
+    def build(rep: int) -> None:
+        now = 10.0 * rep
+        moves = [_move(rep, index) for index in range(len(names))]
+        items = tuple(WorkItem(name, PlannedMotion.of(chain[name].hold(start, now - 1.0),
+                                                      True).ref, goal)
+                      for name, (start, goal) in zip(names, moves))
+        planned = service.plan(PlanRequest(rep, 1, now, now, items))
+        if planned.rejected or planned.error:
+            raise RuntimeError(f'bench plan failed: {planned.rejected or planned.error}')
+        request = BuildRequest(rep, 0, now + BUILD_DELAY,
+                               {name: (planned.motions[name].delayed(BUILD_DELAY).ref,)
+                                for name in names})
+        begin = clock()
+        reply = service.build(request)
+        durations.append((clock() - begin) * 1e-9)
+        if reply.error:
+            raise RuntimeError(f'bench build failed: {reply.error}')
+        points.append(reply.points)
+
+    build(0)  # warm-up (imports, caches)
+    durations.clear()
+    points.clear()
+    _repeat(build, budget)
+    result = stats(durations)
+    result['points'] = float(np.median(points))
+    return result
+
+
 def bench_simulator(simulated_seconds: float, rate_hz: float = RATE_HZ) -> Dict[str, Any]:
     """Real-time factor of 6 StreamingSimulators (3 modes each) fed one sample per joint."""
     count = max(2, int(round(simulated_seconds * rate_hz)) + 1)
@@ -350,6 +407,7 @@ def run_core(settings: Settings) -> Dict[str, Any]:
         motions = _motions(method)
         core['sample'][method] = bench_sample(method, settings.sample, motions)
         core['replan'][method] = bench_replan(method, settings.replan, motions)
+    core['build'] = {BUILD_METHOD: bench_build(BUILD_METHOD, settings.build)}
     core['simulator'] = bench_simulator(settings.simulated_seconds)
     return core
 
@@ -1026,6 +1084,9 @@ def targets(report: Dict[str, Any]) -> List[Dict[str, Any]]:
     for method, figures in core['sample'].items():
         add(f'sample 6-joint setpoint {method} median', figures.get('median_s'),
             TARGETS['sample_median_s'], True, 's')
+    for method, figures in core['build'].items():
+        add(f'build ~/planned_trajectory {method} median', figures.get('median_s'),
+            TARGETS['build_median_s'], True, 's')
     add('simulator real-time factor 6x3 modes at 1 kHz',
         core['simulator']['real_time_factor'], TARGETS['simulator_rtf'], False, 'x')
     ros = report.get('ros')
@@ -1115,6 +1176,10 @@ def format_report(report: Dict[str, Any]) -> str:
         out.append(_stat_line(f'  at rest, {method}', figures['at_rest']))
     for method, figures in core['replan'].items():
         out.append(_stat_line(f'replan one joint mid-motion, {method}', figures))
+    for method, figures in core['build'].items():
+        out.append(_stat_line(f'build ~/planned_trajectory (planner process), {method}',
+                              figures))
+        out.append(f'  {"  points per message (median)":44s} {figures["points"]:.0f}')
     sim = core['simulator']
     out.append(_stat_line(f'simulator step ({sim["joints"]} joints x {sim["modes_per_joint"]} '
                           'modes)', sim))
