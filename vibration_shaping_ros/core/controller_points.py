@@ -8,8 +8,9 @@ reproduces any polynomial of degree <= 5 exactly, a cubic any of degree <= 3. So
 `controller_points` places the points of a multi-joint motion as follows.
 
 - Every instant where a derivative of some joint's output may jump is a point: the events of
-  each joint (ShapedMotion.event_times of the part of its schedule in effect, the instants where
-  a replanned motion takes over, its end). One message has one time axis: the points are the
+  each joint (ShapedMotion.event_times of the part of its schedule in effect, as its sampler
+  keeps them: moved with the intervals by a delay; the instants where a replanned motion takes
+  over, its end). One message has one time axis: the points are the
   union over the joints; events (of any joints) closer than MERGE share one point.
 - Between a joint's own events its output is a polynomial plus c e^{-s t} (the damped_jerk
   exponential): |f^(d+1)| is monotone there (d the interpolation degree), so its largest value
@@ -150,7 +151,7 @@ def _schedule_events(schedule: Sequence[ShapedMotion], start: float) -> List[Arr
         high = schedule[index + 1].valid_from if index + 1 < len(schedule) else math.inf
         if high <= start:
             continue
-        own = np.append(motion.event_times(), motion.end_time)
+        own = np.append(motion.sampler.events, motion.end_time)
         events.append(own[(own > low) & (own < high) & (own <= motion.end_time)])
         if index and motion.valid_from > start:
             events.append([motion.valid_from])

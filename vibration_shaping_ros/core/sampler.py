@@ -20,7 +20,7 @@ sampled where it is streamed (the trajectory_generator's two processes).
 """
 from __future__ import annotations
 
-from bisect import bisect_right
+from bisect import bisect_left, bisect_right
 import math
 from typing import List, Optional, Protocol, Sequence, Tuple
 import weakref
@@ -135,19 +135,11 @@ class Pieces:
         self.breaks, self.rows, self.centers = breaks, rows, centers
         self.decays, self.rest = decays, rest
 
-    @classmethod
-    def of_intervals(cls, starts: np.ndarray, centers: np.ndarray, rows: np.ndarray,
-                     decay: float, end_time: float, start: float, goal: float) -> 'Pieces':
-        """Return a motion's pieces: rest at `start`, its intervals, rest at `goal` from end."""
-        kept = int(np.searchsorted(starts, end_time, side='left'))  # (starts < end_time)
-        rests = np.zeros((2, rows.shape[1]))
-        rests[:, 0] = start, goal
-        rest = np.zeros(kept + 2, dtype=bool)
-        rest[[0, -1]] = True
-        return cls(np.concatenate([[-math.inf], starts[:kept], [end_time]]),
-                   np.concatenate([rests[:1], rows[:kept], rests[1:]]),
-                   np.concatenate([[0.0], centers[:kept], [0.0]]),
-                   np.full(kept + 2, float(decay)), rest)
+    def delayed(self, delay: float, end_time: float) -> 'Pieces':
+        """Return a motion's pieces (`self`) started `delay` s later, ending at `end_time`."""
+        breaks = self.breaks + delay
+        breaks[-1] = end_time  # (the delayed motion's own, to its rounding)
+        return Pieces(breaks, self.rows, self.centers + delay, self.decays, self.rest)
 
     @classmethod
     def joined(cls, parts: Sequence['Pieces']) -> 'Pieces':
@@ -268,12 +260,11 @@ class MotionSampler(SampleTable):
     `table()` computes all of them at once. It agrees with ShapedMotion.evaluate to rounding.
     """
 
-    __slots__ = ('_motion', '_source', '_row_array', '_pieces')
+    __slots__ = ('_motion', '_source', 'events', '_pieces')
 
     def __init__(self, motion: SampledMotion, starts: List[float], centers: List[float],
-                 rows: Optional[List[Optional[Row]]] = None,
-                 source: Optional[Tuple[SampledMotion, float, float]] = None,
-                 row_array: Optional[np.ndarray] = None) -> None:
+                 events: np.ndarray, rows: Optional[List[Optional[Row]]] = None,
+                 source: Optional[Tuple[SampledMotion, float, float]] = None) -> None:
         super().__init__(starts, centers, rows if rows is not None else [None] * len(centers),
                          float(motion.smoothing.decay) if motion.smoothing else 0.0,
                          float(motion.end_time), (float(motion.start_position), 0.0, 0.0, 0.0),
@@ -285,28 +276,33 @@ class MotionSampler(SampleTable):
         # (lead, ratio, offset): this motion is offset + ratio x lead (image), whose sampler
         # has the same intervals; held strongly (the lead refers to nothing of this motion)
         self._source = source
-        # every row as an array (rows shared with a delayed copy: so is this), then Pieces
-        self._row_array = row_array
-        self._pieces: Optional[Pieces] = None
+        # the event times (s) the intervals were laid out from (moved with them by a delay)
+        self.events = events
+        self._pieces: Optional[Pieces] = None  # (computed once, moved by a delay)
 
     @classmethod
     def of(cls, motion: SampledMotion) -> 'MotionSampler':
         """Lay out `motion`'s intervals: its event times, cut so that |s tau| <= 1."""
         decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
-        events = motion.event_times().tolist()
+        times = motion.event_times()
+        events = times.tolist()
         starts = []
         for left, right in zip(events, events[1:]):  # (a few dozen: plain floats are faster)
             width = right - left
             cuts = max(1, math.ceil(decay * width / _MAX_DECAY_SPAN))
             starts += [left + width * within / cuts for within in range(cuts)]
         ends = starts[1:] + events[-1:]
-        return cls(motion, starts, [0.5 * (start + end) for start, end in zip(starts, ends)])
+        return cls(motion, starts, [0.5 * (start + end) for start, end in zip(starts, ends)],
+                   times)
 
     def delayed(self, motion: SampledMotion, delay: float) -> 'MotionSampler':
         """Return the sampler of `motion`, this sampler's motion started `delay` s later."""
-        return MotionSampler(motion, [start + delay for start in self._starts],
-                             [center + delay for center in self._centers], self._rows,
-                             row_array=self._row_array)
+        sampler = MotionSampler(motion, [start + delay for start in self._starts],
+                                [center + delay for center in self._centers],
+                                self.events + delay, self._rows)
+        if self._pieces is not None and self._pieces.breaks[-2] + delay < sampler.end_time:
+            sampler._pieces = self._pieces.delayed(delay, sampler.end_time)
+        return sampler
 
     def image(self, motion: SampledMotion, lead: SampledMotion, ratio: float,
               offset: float) -> 'MotionSampler':
@@ -317,7 +313,7 @@ class MotionSampler(SampleTable):
         reference under the same chain): the image's Taylor data are the lead's, mapped (the
         lead's computed once, for both), instead of an evaluation of its own.
         """
-        return MotionSampler(motion, list(self._starts), list(self._centers),
+        return MotionSampler(motion, list(self._starts), list(self._centers), self.events,
                              source=(lead, float(ratio), float(offset)))
 
     def _taylor(self, indices: List[int]) -> None:
@@ -348,15 +344,17 @@ class MotionSampler(SampleTable):
     def pieces(self) -> 'Pieces':
         """Return the motion as Pieces (every interval's Taylor data computed, then kept)."""
         if self._pieces is None:
-            if self._row_array is None:
-                missing = [index for index, row in enumerate(self._rows) if row is None]
-                if missing:
-                    self._taylor(missing)
-                self._row_array = np.array(self._rows, dtype=float).reshape(-1, 7)
-            self._pieces = Pieces.of_intervals(np.array(self._starts, dtype=float),
-                                               np.array(self._centers, dtype=float),
-                                               self._row_array, self.decay, self.end_time,
-                                               self.start_sample[0], self.end_sample[0])
+            missing = [index for index, row in enumerate(self._rows) if row is None]
+            if missing:
+                self._taylor(missing)
+            kept = bisect_left(self._starts, self.end_time)  # (intervals before the end)
+            rests = [(self.start_sample[0],) + (0.0,) * 6, (self.end_sample[0],) + (0.0,) * 6]
+            rest = np.zeros(kept + 2, dtype=bool)
+            rest[[0, -1]] = True
+            self._pieces = Pieces(np.array([-math.inf] + self._starts[:kept] + [self.end_time]),
+                                  np.array(rests[:1] + self._rows[:kept] + rests[1:]),
+                                  np.array([0.0] + self._centers[:kept] + [0.0]),
+                                  np.full(kept + 2, self.decay), rest)
         return self._pieces
 
     def derivatives(self, times: ArrayLike, orders: int = 4, left: bool = False,
