@@ -34,8 +34,10 @@ import pytest
 from vibration_shaping_ros.core.auto import AutoPlanner
 from vibration_shaping_ros.core.controller_points import (controller_points, ControllerPoints,
                                                           MERGE, MIN_RANGE, RESOLUTION,
-                                                          schedule_events)
-from vibration_shaping_ros.core.hermite import CUBIC, interpolant, interpolate, PEANO, QUINTIC
+                                                          schedule_derivatives, schedule_events)
+from vibration_shaping_ros.core.hermite import (CUBIC, interpolant, interpolate,
+                                                interpolate_segments, PEANO,
+                                                polynomial_derivatives, QUINTIC)
 from vibration_shaping_ros.core.limits import JointLimits, Mode
 from vibration_shaping_ros.core.methods import MotionPlanner, PROFILES
 from vibration_shaping_ros.core.shaped_motion import evaluate_schedule, LIMIT_TOLERANCE
@@ -354,6 +356,66 @@ def test_interpolate_samples_like_the_controller(fields):
     scale = np.max(np.abs(theirs), axis=1, keepdims=True)
     scale[scale == 0.0] = 1.0  # (a line's accelerations: zero in both)
     np.testing.assert_allclose(ours / scale, theirs / scale, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize('fields', [3, 2, 1])
+def test_interpolate_segments_is_the_controllers_interpolation_too(fields):
+    """hermite.interpolate_segments (every segment at once, in s) = the port's samples."""
+    rng = np.random.default_rng(10 + fields)
+    count, joints = 9, 3
+    offsets = 16 * np.cumsum(rng.integers(100_000, 20_000_000, count))  # (sixteenths: ns)
+    offsets -= offsets[0]
+    values = [rng.normal(size=(count, joints)) for _ in range(fields)]
+    points = [jtc.Point(int(offsets[k]), *(v[k].tolist() for v in values))
+              for k in range(count)]
+    stamp = 5_000_000_000
+    controller = jtc.Trajectory(stamp, points, stamp, points[0], np.longdouble)
+    fractions = np.array([0.0, 0.125, 0.5, 0.75, 0.9375])
+    ours = interpolate_segments(offsets * 1e-9, *values, *([None] * (3 - fields)), fractions)
+    assert ours.shape == (count - 1, len(fractions), joints)
+    instants = offsets[:-1, None] + np.diff(offsets)[:, None] * fractions  # (whole ns)
+    theirs = np.array([[controller.sample(stamp + int(k))[0] for k in row]
+                       for row in instants], dtype=float)
+    np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-9 * np.max(np.abs(theirs)))
+    np.testing.assert_array_equal(ours[:, 0], values[0][:-1])  # at the points: exactly
+
+
+def test_polynomial_derivatives_are_numpys():
+    """hermite.polynomial_derivatives (Horner) = numpy's polynomial derivatives."""
+    rng = np.random.default_rng(3)
+    coefficients = rng.normal(size=(40, 6))
+    u = rng.uniform(-2.0, 2.0, 40)
+    ours = polynomial_derivatives(coefficients, u, 6)
+    for order in range(6):
+        theirs = [np.polynomial.polynomial.polyval(x, np.polynomial.polynomial.polyder(c, order))
+                  for c, x in zip(coefficients, u)]
+        np.testing.assert_allclose(ours[order], theirs, rtol=1e-12, atol=1e-12)
+
+
+def test_a_schedule_is_its_motions_each_from_its_takeover_on():
+    """schedule_derivatives: the motion in effect; a takeover instant from both sides."""
+    planner = MotionPlanner.from_method('damped_jerk+zv', JointLimits(1.5, 8.0, 150.0),
+                                        (Mode(5.0, 0.05),))
+    first = planner.plan(0.0, 1.0, 0.0)
+    second = first.replanned(0.3 * first.end_time, -0.5)
+    third = second.replanned(second.valid_from + 0.2, 0.4)
+    schedule = [first, second, third]
+    takeovers = [second.valid_from, third.valid_from]
+    times = np.concatenate([np.linspace(-0.1, third.end_time + 0.1, 501), takeovers])
+    np.testing.assert_allclose(schedule_derivatives(schedule, times, 4),
+                               evaluate_schedule(schedule, times), rtol=0, atol=1e-9)
+    for before, after, instant in ((first, second, takeovers[0]),
+                                   (second, third, takeovers[1])):
+        np.testing.assert_array_equal(
+            schedule_derivatives(schedule, [instant], 7, left=True),
+            before.sampler.derivatives([instant], 7, left=True))
+        np.testing.assert_array_equal(schedule_derivatives(schedule, [instant], 7),
+                                      after.sampler.derivatives([instant], 7))
+    # anchors choose the piece: a time evaluated on another motion's piece continues it
+    at = np.array([takeovers[0] + 0.01])
+    np.testing.assert_array_equal(
+        schedule_derivatives(schedule, at, 4, anchors=[takeovers[0] - 1e-3]),
+        first.sampler.derivatives(at, 4))
 
 
 def _peano_kernel(degree, k, t, u):

@@ -116,6 +116,30 @@ def test_delayed_sampler_equals_a_fresh_one():
                                    atol=1e-12 * LIMITS.max_jerk)
 
 
+@pytest.mark.parametrize('method', ['damped_jerk+zv', 'ruckig+zvd'])
+def test_vectorised_derivatives_are_the_single_instant_state_bitwise(method):
+    """derivatives (Pieces, numpy) runs state's arithmetic: the same doubles, rest included."""
+    motion = MotionPlanner.from_method(method, LIMITS, MODES).plan(0.2, 1.1, ROS_EPOCH)
+    times = np.concatenate([off_event_times(motion, 300), motion.event_times()])
+    np.testing.assert_array_equal(motion.sampler.derivatives(times, 4),
+                                  sampled(motion, times))
+
+
+def test_a_delay_moves_the_pieces_as_it_moves_the_intervals():
+    """Pieces kept before a delay, shifted, = those of the delayed sampler's own lists."""
+    motion = MotionPlanner.from_method('damped_jerk+zv', LIMITS, MODES).plan(0.2, 1.1, 0.0)
+    motion.sampler.pieces()  # kept: the delayed sampler shifts them
+    shifted = motion.delayed(0.25)
+    motion.sampler._pieces = None
+    own = motion.delayed(0.25)  # (from its shifted intervals, computed afresh)
+    times = np.concatenate([off_event_times(shifted), shifted.sampler.events])
+    for left in (False, True):
+        np.testing.assert_array_equal(shifted.sampler.derivatives(times, 7, left),
+                                      own.sampler.derivatives(times, 7, left))
+    np.testing.assert_array_equal(shifted.sampler.events, motion.sampler.events + 0.25)
+    assert np.all(np.isin(shifted.sampler.events[:-1], shifted.sampler.intervals()[0]))
+
+
 def test_a_wrong_remainder_term_is_caught(monkeypatch):
     """The agreement check is sensitive: the undamped phi on a damped motion must fail it."""
     motion = MotionPlanner('damped_jerk', LIMITS, (Mode(5.0, 0.2),)).plan(0.0, 1.0, 0.0)
