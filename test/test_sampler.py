@@ -118,7 +118,7 @@ def test_delayed_sampler_equals_a_fresh_one():
 
 @pytest.mark.parametrize('method', ['damped_jerk+zv', 'ruckig+zvd'])
 def test_vectorised_derivatives_are_the_single_instant_state_bitwise(method):
-    """derivatives (Pieces, numpy) runs state's arithmetic: the same doubles, rest included."""
+    """The vectorised derivatives (Pieces) run state's arithmetic: the same doubles, rest too."""
     motion = MotionPlanner.from_method(method, LIMITS, MODES).plan(0.2, 1.1, ROS_EPOCH)
     times = np.concatenate([off_event_times(motion, 300), motion.event_times()])
     np.testing.assert_array_equal(motion.sampler.derivatives(times, 4),
