@@ -349,30 +349,38 @@ class _Joints:
         """Position, velocity, acceleration of `joints` (grouped) at `times` in `interval`."""
         values = self.derivatives(times, 3, times, joints=joints)
         zero = np.zeros(len(self.starts))
-        for fix, widths, from_start in ((self.start_fix, self.start_width, True),
-                                        (self.end_fix, self.end_width, False)):
-            if not fix.any():
+        starts, ends = self.times[self.starts], self.times[self.starts + 1]
+        # the corrections from each interval's start and to its end, zero beyond their width
+        from_start = interpolant(self.degree, -self.start_fix[0], self.start_fix[1],
+                                 self.start_fix[2], zero, zero, self.start_width)
+        from_start[:, 0] = self.start_fix[0]
+        to_end = interpolant(self.degree, self.end_fix[0], zero, zero, self.end_fix[1],
+                             self.end_fix[2], self.end_width)
+        # where both span their interval, one polynomial from its start
+        whole = (self.start_width == self.widths) & (self.end_width == self.widths)
+        from_start[whole] += to_end[whole]
+        ending = self.end_fix.any(axis=0)
+        for coefficients, origins, widths, used in (
+                (from_start, starts, self.start_width, self.start_fix.any(axis=0)
+                 | (whole & ending)),
+                (to_end, ends - self.end_width, self.end_width, ending & ~whole)):
+            if not used.any():
                 continue
-            # from the interval's start (or to its end), zero beyond its width
-            if from_start:
-                local = times - self.times[self.starts][interval]
-                coefficients = interpolant(self.degree, -fix[0], fix[1], fix[2], zero, zero,
-                                           widths)
-                coefficients[:, 0] = fix[0]
-            else:
-                local = times - (self.times[self.starts + 1] - widths)[interval]
-                coefficients = interpolant(self.degree, fix[0], zero, zero, fix[1], fix[2],
-                                           widths)
-            within = (local >= 0.0) & (local <= widths[interval]) & fix.any(axis=0)[interval]
+            local = times - origins[interval]
+            within = used[interval] & (local >= 0.0) & (local <= widths[interval])
             values[:, within] += polynomial_derivatives(coefficients[interval[within]],
                                                         local[within], 3)
         return values
 
     def interpolation_bound(self, intervals: np.ndarray, segment: np.ndarray) -> np.ndarray:
         """Bound (4, joints) on the interpolation error over `segment` in `intervals`."""
-        powers = self.degree + 1 - np.arange(4)
+        squared = segment * segment
+        cubed = squared * segment
+        powers = [squared * squared, cubed, squared, segment]  # h^(d + 1 - k), cubic: d = 3
+        if self.degree == QUINTIC:
+            powers = [cubed * cubed, squared * cubed] + powers[:2]
         bound = (PEANO[self.degree][:, None, None] * self.peak[intervals]
-                 * segment ** powers[:, None, None])  # (4, joints, segments)
+                 * np.stack(powers)[:, None, :])  # (4, joints, segments)
         if self.degree == CUBIC:
             bound[3] = np.inf
         return np.max(bound, axis=2, initial=0.0)

@@ -96,12 +96,13 @@ def polynomial_derivatives(coefficients: np.ndarray, u: np.ndarray, orders: int
 
     `coefficients` (..., 6) are ascending, `u` broadcasts with their leading axes.
     """
+    ascending = np.moveaxis(coefficients, -1, 0)
     values = []
     for order in range(orders):
-        chosen = coefficients[..., order:] * _FALLING[order]
-        value = chosen[..., -1]
-        for index in range(chosen.shape[-1] - 2, -1, -1):
-            value = value * u + chosen[..., index]
+        chosen = ascending[order:] * _FALLING[order].reshape((-1,) + (1,) * (ascending.ndim - 1))
+        value = chosen[-1]
+        for index in range(len(chosen) - 2, -1, -1):
+            value = value * u + chosen[index]
         values.append(value)
     return np.stack(values)
 
