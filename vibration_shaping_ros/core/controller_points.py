@@ -259,13 +259,17 @@ class _Joints:
         # A correction spans its interval, or less where that would move the position by more
         # than CORRECTION_ERROR: its end is then a point of its own.
         self.budget = CORRECTION_ERROR * self.range[self.joint]  # per entry
-        after = np.full(len(self.joint), np.inf)
-        after[starts] = widths
-        before = np.full(len(self.joint), np.inf)
-        before[starts + 1] = widths
+        # the cost of the correction after each point (carrying the left piece), then before
+        count = len(self.joint)
+        spans = np.full(2 * count, np.inf)  # the interval after each point, then before
+        spans[starts] = widths
+        spans[count + starts + 1] = widths
         limits = self.limits[:, self.joint]
-        use_left = (self._cost(mismatch, after, right[1:4], self.budget, limits)
-                    <= self._cost(-mismatch, before, left[1:4], self.budget, limits))
+        cost = self._cost(np.concatenate([mismatch, -mismatch], axis=1), spans,
+                          np.concatenate([right[1:4], left[1:4]], axis=1),
+                          np.concatenate([self.budget, self.budget]),
+                          np.concatenate([limits, limits], axis=1))
+        use_left = cost[:count] <= cost[count:]
         use_left[self.slices[:-1]] = use_left[self.slices[1:] - 1] = False  # first, final rest
         # from the joint's end on it rests exactly (the correction goes before its end)
         use_left[self.last >= self.end_times[self.joint]] = False
@@ -296,8 +300,9 @@ class _Joints:
             resolution, np.round(self.start_width / resolution) * resolution), self.widths)
         self.end_width = np.where(cap_end, np.maximum(
             resolution, np.round(self.end_width / resolution) * resolution), self.widths)
-        fix = (_end_error(self.start_fix, self.start_width, self.degree)
-               + _end_error(self.end_fix, self.end_width, self.degree))
+        both = _end_error(np.concatenate([self.start_fix, self.end_fix], axis=1),
+                          np.concatenate([self.start_width, self.end_width]), self.degree)
+        fix = both[:, :len(self.starts)] + both[:, len(self.starts):]
         self.fix_bound = np.zeros((len(self.slices) - 1, 4))  # (joints, 4), then transposed
         np.maximum.at(self.fix_bound, self.interval_joint, fix.T)
         self.fix_bound = self.fix_bound.T
