@@ -353,21 +353,25 @@ class _Joints:
                  ) -> np.ndarray:
         """Position, velocity, acceleration of `joints` (grouped) at `times` in `interval`."""
         values = self.derivatives(times, 3, times, joints=joints)
-        zero = np.zeros(len(self.starts))
+        count = len(self.starts)
+        zero = np.zeros(count)
         starts, ends = self.times[self.starts], self.times[self.starts + 1]
         # the corrections from each interval's start and to its end, zero beyond their width
-        from_start = interpolant(self.degree, -self.start_fix[0], self.start_fix[1],
-                                 self.start_fix[2], zero, zero, self.start_width)
-        from_start[:, 0] = self.start_fix[0]
-        to_end = interpolant(self.degree, self.end_fix[0], zero, zero, self.end_fix[1],
-                             self.end_fix[2], self.end_width)
+        start_fix, end_fix = self.start_fix, self.end_fix
+        both = interpolant(self.degree, np.concatenate([-start_fix[0], end_fix[0]]),
+                           np.concatenate([start_fix[1], zero]),
+                           np.concatenate([start_fix[2], zero]),
+                           np.concatenate([zero, end_fix[1]]),
+                           np.concatenate([zero, end_fix[2]]),
+                           np.concatenate([self.start_width, self.end_width]))
+        from_start, to_end = both[:count], both[count:]
+        from_start[:, 0] = start_fix[0]
         # where both span their interval, one polynomial from its start
         whole = (self.start_width == self.widths) & (self.end_width == self.widths)
         from_start[whole] += to_end[whole]
-        ending = self.end_fix.any(axis=0)
+        ending = end_fix.any(axis=0)
         for coefficients, origins, widths, used in (
-                (from_start, starts, self.start_width, self.start_fix.any(axis=0)
-                 | (whole & ending)),
+                (from_start, starts, self.start_width, start_fix.any(axis=0) | (whole & ending)),
                 (to_end, ends - self.end_width, self.end_width, ending & ~whole)):
             if not used.any():
                 continue
