@@ -40,8 +40,9 @@ segment of length h, rounding errors of a few ulp(|p|) move the interpolated acc
 ~6 ulp / h^2 and the jerk by ~60-250 ulp / h^3 (1 ms, |p| ~ 1 rad: 5e-5 rad/s^3). No placement
 avoids it where events of two joints fall closer than a millisecond (merging them would cost
 more: the deviation grows with the distance moved). Measured (`vibration-shaping jtc-points`):
-the auto case's jerk exceeds its limit by 3.5e-3 of it on a 27 us segment between events of
-two joints; every other case of that benchmark holds it within 1e-7.
+the auto case's jerk exceeds its limit by 1.7e-3 of it on a 27 us segment between events of
+two joints (a figure of the rounding: 3.5e-3 with the same points from an earlier version's
+arithmetic); every other case of that benchmark holds it within 1e-7.
 """
 from __future__ import annotations
 
