@@ -152,8 +152,14 @@ def _schedule_events(schedule: Sequence[ShapedMotion], start: float) -> List[Arr
         high = schedule[index + 1].valid_from if index + 1 < len(schedule) else math.inf
         if high <= start:
             continue
-        own = np.append(motion.sampler.events, motion.end_time)
-        events.append(own[(own > low) & (own < high) & (own <= motion.end_time)])
+        # its events in (low, high) up to its end, and the end (sorted: two bisections)
+        end = motion.end_time
+        own = motion.sampler.events
+        events.append(own[np.searchsorted(own, low, side='right'):
+                          min(np.searchsorted(own, high, side='left'),
+                              np.searchsorted(own, end, side='right'))])
+        if low < end < high:
+            events.append([end])
         if index and motion.valid_from > start:
             events.append([motion.valid_from])
     return events
