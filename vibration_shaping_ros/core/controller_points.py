@@ -152,7 +152,7 @@ def _schedule_events(schedule: Sequence[ShapedMotion], start: float) -> List[Arr
         high = schedule[index + 1].valid_from if index + 1 < len(schedule) else math.inf
         if high <= start:
             continue
-        # its events in (low, high) up to its end, and the end (sorted: two bisections)
+        # its events in (low, high) up to its end (sorted: bisections), and the end
         end = motion.end_time
         own = motion.sampler.events
         events.append(own[np.searchsorted(own, low, side='right'):
@@ -201,7 +201,7 @@ class _Joints:
         count = len(schedules)
         parts = [schedule_pieces(schedule) for schedule in schedules]
         self.pieces = Pieces.joined(parts)
-        self._breaks = [part.breaks for part in parts]
+        self._parts = parts
         self._offsets = np.cumsum([0] + [len(part.breaks) for part in parts])[:-1]
         self.limits = np.array([[min(motion.limits.max_velocity for motion in schedule),
                                  min(motion.limits.max_acceleration for motion in schedule),
@@ -234,15 +234,13 @@ class _Joints:
         `both_sides`, the first half from the left, the second from the right.
         """
         slices = self.slices if joints is None else np.searchsorted(
-            joints, np.arange(len(self._breaks) + 1))
+            joints, np.arange(len(self._parts) + 1))
         index = np.empty(len(anchors), dtype=np.intp)
         halves = ((0, True), (len(anchors) // 2, False)) if both_sides else ((0, left),)
         for shift, side in halves:
-            for j, breaks in enumerate(self._breaks):
+            for j, part in enumerate(self._parts):
                 low, high = slices[j] + shift, slices[j + 1] + shift
-                index[low:high] = (np.searchsorted(breaks, anchors[low:high],
-                                                   side='left' if side else 'right')
-                                   - 1 + self._offsets[j])
+                index[low:high] = part.locate(anchors[low:high], side) + self._offsets[j]
         return self.pieces.evaluate(index, times, orders)
 
     def acceleration_jumps(self) -> bool:

@@ -2,9 +2,9 @@
 Exact single-instant evaluation of a shaped motion, for streaming setpoints.
 
 Between two consecutive event times of a ShapedMotion (where a derivative may jump) the output
-of the chain is analytic: P(tau) + C e^{-s tau}, s the smoothing decay, P of degree <= DEGREE
-(DEGREE + 1 when s = 0: the box integrates the reference once). Expanded about a point c of the
-interval (tau = t - c, n! the factorial):
+of the chain is analytic: P(tau) + C e^{-s tau}, s the smoothing decay, P of degree <= 5
+(reference.DEGREE; 6 when s = 0: the box integrates the reference once). Expanded about a
+point c of the interval (tau = t - c, n! the factorial):
 
     y(t) = sum_{n <= 5} y^(n)(c) tau^n / n!  +  y^(6)(c) tau^6 phi_6(-s tau),
     phi_k(x) = sum_{i >= 0} x^i / (i + k)!,         phi_k(x) = 1 / k! + x phi_{k+1}(x),
@@ -16,7 +16,10 @@ from the chain's own exact evaluator (ShapedMotion.evaluate), once per interval,
 sample. A sample then costs a bisection and a few dozen floating-point operations in plain
 Python (no numpy call), which is what a node streaming at 1 kHz needs. A SampleTable holds
 the data of every interval as plain floats: it is computed where the motion is planned and
-sampled where it is streamed (the trajectory_generator's two processes).
+sampled where it is streamed (the trajectory_generator's two processes). For many instants at
+once, Pieces holds the same intervals (and the rests before and after the motion) as arrays:
+MotionSampler.derivatives runs state's arithmetic on them with numpy, and the controller points
+of a joint's schedule (controller_points.py) join the pieces of its motions.
 """
 from __future__ import annotations
 
@@ -257,7 +260,8 @@ class MotionSampler(SampleTable):
     `MotionSampler.of(motion)` lays out the intervals (tens of microseconds); the Taylor data
     of an interval are computed on its first sample (one exact evaluation, tens of
     microseconds) and kept, so planning stays cheap and a sample takes a few microseconds;
-    `table()` computes all of them at once. It agrees with ShapedMotion.evaluate to rounding.
+    `table()` computes all of them at once, and so do `pieces()` and `derivatives` (vectorised,
+    on Pieces). It agrees with ShapedMotion.evaluate to rounding.
     """
 
     __slots__ = ('_motion', '_source', 'events', '_pieces')
