@@ -336,18 +336,23 @@ def test_interpolant_is_the_controllers_polynomial():
             np.testing.assert_allclose(ours, theirs[:, 0].astype(float), rtol=1e-9, atol=1e-9)
 
 
+def _random_points(rng, offsets, joints, fields):
+    """Random values of `fields` fields at `offsets` (ns), and the port's Trajectory of them."""
+    values = [rng.normal(size=(len(offsets), joints)) for _ in range(fields)]
+    points = [jtc.Point(int(offset), *(v[k].tolist() for v in values))
+              for k, offset in enumerate(offsets)]
+    stamp = 5_000_000_000
+    return values, stamp, jtc.Trajectory(stamp, points, stamp, points[0], np.longdouble)
+
+
 @pytest.mark.parametrize('fields', [3, 2, 1])
 def test_interpolate_samples_like_the_controller(fields):
     """hermite.interpolate at any instants = the port's sample (position, velocity, accel.)."""
     rng = np.random.default_rng(fields)
-    count, joints = 9, 2
+    count = 9
     offsets = np.cumsum(rng.integers(1_000_000, 300_000_000, count))
     offsets -= offsets[0]
-    values = [rng.normal(size=(count, joints)) for _ in range(fields)]
-    points = [jtc.Point(int(offsets[k]), *(v[k].tolist() for v in values))
-              for k in range(count)]
-    stamp = 5_000_000_000
-    controller = jtc.Trajectory(stamp, points, stamp, points[0], np.longdouble)
+    values, stamp, controller = _random_points(rng, offsets, 2, fields)
     instants = np.sort(rng.integers(0, offsets[-1] + 10 ** 8, 400))
     instants[:count] = offsets  # on the points themselves too
     ours = interpolate(offsets * 1e-9, *values, *([None] * (3 - fields)), instants * 1e-9)
@@ -365,11 +370,7 @@ def test_interpolate_segments_is_the_controllers_interpolation_too(fields):
     count, joints = 9, 3
     offsets = 16 * np.cumsum(rng.integers(100_000, 20_000_000, count))  # (sixteenths: ns)
     offsets -= offsets[0]
-    values = [rng.normal(size=(count, joints)) for _ in range(fields)]
-    points = [jtc.Point(int(offsets[k]), *(v[k].tolist() for v in values))
-              for k in range(count)]
-    stamp = 5_000_000_000
-    controller = jtc.Trajectory(stamp, points, stamp, points[0], np.longdouble)
+    values, stamp, controller = _random_points(rng, offsets, joints, fields)
     fractions = np.array([0.0, 0.125, 0.5, 0.75, 0.9375])
     ours = interpolate_segments(offsets * 1e-9, *values, *([None] * (3 - fields)), fractions)
     assert ours.shape == (count - 1, len(fractions), joints)
