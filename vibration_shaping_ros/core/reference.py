@@ -283,8 +283,9 @@ def trapezoid_pieces(start: float, goal: float, max_velocity: float, max_acceler
 
     The time-optimal acceleration-limited move in closed form: accelerate at
     `max_acceleration` to v = min(`max_velocity`, sqrt(d a)), cruise, brake (a triangle when
-    the cruise vanishes). The pieces are ruckig_pieces' (the same move, to rounding) without a
-    ruckig call: the jerk tuning tries many accelerations. None at rest already.
+    the cruise vanishes). The pieces are ruckig_pieces' (the same move, to rounding; negligible
+    phases skipped by the same rule) without a ruckig call: the jerk tuning tries many
+    accelerations. None at rest already.
     """
     distance = float(goal) - float(start)
     if abs(distance) < 1e-12:
@@ -293,17 +294,15 @@ def trapezoid_pieces(start: float, goal: float, max_velocity: float, max_acceler
     peak = min(float(max_velocity), math.sqrt(abs(distance) * float(max_acceleration)))
     ramp = peak / float(max_acceleration)
     cruise = abs(distance) / peak - ramp
+    if cruise <= 1e-12:
+        cruise = 0.0  # a triangle (the phase is skipped as a negligible one)
     velocity = acceleration * ramp
     ramped = float(start) + 0.5 * velocity * ramp
-    breaks = [start_time, start_time + ramp]
-    rows = [[float(start), 0.0, 0.5 * acceleration, 0.0, 0.0, 0.0]]
-    if cruise > 1e-12:
-        breaks.append(breaks[-1] + cruise)
-        rows.append([ramped, velocity, 0.0, 0.0, 0.0, 0.0])
-        ramped += velocity * cruise
-    breaks.append(breaks[-1] + ramp)
-    rows.append([ramped, velocity, -0.5 * acceleration, 0.0, 0.0, 0.0])
-    return breaks, rows
+    breaks, rows = _pieces_from_phases(start_time, [ramp, cruise, ramp],
+                                       [float(start), ramped, ramped + velocity * cruise],
+                                       [0.0, velocity, velocity],
+                                       [acceleration, 0.0, -acceleration], [0.0, 0.0, 0.0])
+    return (breaks, rows) if rows else None
 
 
 def ruckig_reference(state: State, goal: float, max_velocity: float, max_acceleration: float,
