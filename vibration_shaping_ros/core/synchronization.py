@@ -248,9 +248,9 @@ def points_path_deviation(points: ControllerPoints, per_segment: int = 16) -> fl
     positions = points.positions
     within = interpolate_segments(points.times, positions, points.velocities,
                                   points.accelerations, fractions)
-    return max(distance_from_line(within.reshape(-1, positions.shape[1]), positions[0],
-                                  positions[-1]),
-               distance_from_line(positions[-1:], positions[0], positions[-1]))
+    # (the last point is the chord's end: at distance 0)
+    return distance_from_line(within.reshape(-1, positions.shape[1]), positions[0],
+                              positions[-1])
 
 
 def path_deviation(motions: Sequence[ShapedMotion], starts: Sequence[float],
