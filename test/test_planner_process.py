@@ -31,6 +31,7 @@ from vibration_shaping_ros.nodes.planner_process import (
     BuildReply,
     BuildRequest,
     decode,
+    PathDeviation,
     PlannedMotion,
     PlannerProcess,
     PlanningService,
@@ -135,13 +136,17 @@ def test_path_deviation_of_the_built_trajectory():
         worker, plans = service(synchronization, 'ruckig+zv')
         reply = worker.handle(request(1, holds(plans), goals, now=0.0))
         assert reply.synchronization == synchronization and reply.note == ''
+        assert worker.path_deviation() is None  # (nothing built yet)
         built = worker.handle(BuildRequest(2, 0, 0.0, {n: (reply.motions[n].ref,)
                                                        for n in NAMES}))
+        deviation = worker.path_deviation()
+        assert built.error is None and deviation.serial == 2
+        assert worker.path_deviation() is None  # (once per build)
         motions = [reply.motions[name].motion for name in NAMES]
         expected = path_deviation(motions, [0.1] * 3, [goals[name] for name in NAMES])
-        deviations[synchronization] = built.path_deviation
+        deviations[synchronization] = deviation.path_deviation
         # (the interpolation is the motion to ~1e-10; the instants sampled differ)
-        assert built.path_deviation == pytest.approx(expected, rel=1e-3, abs=1e-9)
+        assert deviation.path_deviation == pytest.approx(expected, rel=1e-3, abs=1e-9)
     assert deviations['none'] > deviations['time'] > 1e-3 > 1e-9 > deviations['phase']
     # one joint: nothing to synchronise
     worker, plans = service('phase', 'ruckig+zv')
@@ -399,6 +404,15 @@ def test_requests_go_through_the_child(planner):
     assert probe.wait_for(lambda: isinstance(probe.messages[-1], PlanReply))
     reply = probe.messages[-1]
     assert reply.serial == 7 and reply.motions['b'].goal == 0.5
+    # a build: its reply, then (the planner idle) the path deviation of what it built
+    schedules = {name: (motion.ref,) for name, motion in holds(planners()).items()}
+    schedules['b'] = (reply.motions['b'].ref,)
+    assert process.send(BuildRequest(9, 0, 0.0, schedules))
+    assert probe.wait_for(lambda: isinstance(probe.messages[-1], PathDeviation))
+    built, deviation = probe.messages[-2:]
+    assert isinstance(built, BuildReply) and built.error is None and built.data
+    assert built.serial == deviation.serial == 9
+    assert 0.0 <= deviation.path_deviation < 1e-9  # (one joint moves: on the straight line)
     process.configure(Setup(4, NAMES, planners('ruckig+zvd')))
     assert probe.wait_for(lambda: isinstance(probe.messages[-1], Ready)
                           and probe.messages[-1].generation == 4)

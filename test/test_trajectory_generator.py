@@ -567,8 +567,9 @@ def test_phase_goals_move_on_the_straight_line_and_replans_stay_on_it(harness):
     assert len({m.end_time for m in motions.values()}) == 1
     assert harness.wait_for(lambda: harness.last_status()[1]['last_synchronization'] == 'phase',
                             timeout=3.0)
-    assert harness.wait_for(lambda: float(harness.last_status()[1]['path_deviation']) < 1e-8,
+    assert harness.wait_for(lambda: harness.last_status()[1]['path_deviation'] != '',
                             timeout=3.0)
+    assert float(harness.last_status()[1]['path_deviation']) < 1e-8
     # halfway, a goal on the line (75 % of the way): phase again
     middle = start + 0.5 * (max(m.end_time for m in motions.values()) - start)
     assert harness.wait_for(lambda: node._now() > middle, timeout=10.0)

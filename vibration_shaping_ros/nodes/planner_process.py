@@ -15,6 +15,7 @@ vibration_shaping_ros.nodes.planner_process FD PARENT_PID`` and imports only the
     tick: SampleTable.state, publish bytes
     ~/planned_trajectory <- BuildReply <---------   PlanningService.build (numpy + CDR)
                         BuildRequest  ----------->  (schedules of every joint)
+    diagnostics <- PathDeviation  <-------------   (when idle: the built path's deviation)
 
 The channel is one socket pair carrying pickled messages (multiprocessing.connection). What
 crosses is small: a motion is its reference (a piecewise polynomial), its filter parameters
@@ -46,7 +47,7 @@ import time
 import traceback
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from vibration_shaping_ros.core.controller_points import controller_points
+from vibration_shaping_ros.core.controller_points import controller_points, ControllerPoints
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.sampler import SampleTable
 from vibration_shaping_ros.core.shaped_motion import ShapedMotion, synchronized
@@ -67,6 +68,9 @@ STOP_TIMEOUT_S = 3.0  # the child has this long to exit once its socket is close
 START_TIMEOUT_S = 60.0  # how long a Setup may take (imports after a start, auto's designs)
 DECODED_CACHE = 256  # decoded motions kept by the planner process
 PATH_SAMPLES = 16  # instants per segment of a built trajectory its path deviation is taken at
+#: s without a message before the planner computes the path deviation of what it built: not
+#: while the node publishes the trajectory and its subscribers take it (2 cores are shared).
+FOLLOW_UP_IDLE_S = 0.02
 
 
 # ---------------------------------------------------------------------------------------------
@@ -226,9 +230,7 @@ class BuildReply:
     `points` is its number of points, `degree` the controller's interpolation of them (5
     quintic, 3 cubic), `relative_error` the bound on how far that interpolation may be from
     the motion (position relative to the range of motion, velocity, acceleration and jerk to
-    their limits; largest over the joints), `path_deviation` the largest joint-space distance
-    (joint units) of that interpolation from the straight line between the first and the last
-    point (the points and PATH_SAMPLES instants per segment between them).
+    their limits; largest over the joints). Its path deviation follows in a PathDeviation.
     """
 
     serial: int
@@ -238,7 +240,21 @@ class BuildReply:
     points: int = 0
     degree: int = 0
     relative_error: Tuple[float, ...] = ()
-    path_deviation: float = 0.0
+
+
+@dataclass(frozen=True)
+class PathDeviation:
+    """
+    The path deviation of the trajectory of BuildReply `serial`, sent after it when idle.
+
+    `path_deviation`: the largest joint-space distance (joint units) of the controller's
+    interpolation from the straight line between the first and the last point (at the points
+    and PATH_SAMPLES instants per segment between them). Computed apart from the build, which
+    it would slow by a fifth, because only diagnostics need it.
+    """
+
+    serial: int
+    path_deviation: float
 
 
 # ---------------------------------------------------------------------------------------------
@@ -257,6 +273,7 @@ class PlanningService:
     def __init__(self) -> None:
         self._setup: Optional[Setup] = None
         self._decoded: 'OrderedDict[MotionRef, ShapedMotion]' = OrderedDict()
+        self._built: Optional[Tuple[int, ControllerPoints]] = None  # (serial, points)
 
     def handle(self, message: object) -> object:
         """Return the reply to one message."""
@@ -455,14 +472,26 @@ class PlanningService:
             data = encode_joint_trajectory(request.stamp_ns, setup.joint_names,
                                            points.offsets_ns, points.positions,
                                            points.velocities, points.accelerations)
-            deviation = points_path_deviation(points, PATH_SAMPLES)
+            relative_error = tuple(points.relative_error_bound().tolist())
         except Exception:
             return BuildReply(request.serial, error=traceback.format_exc(),
                               seconds=time.perf_counter() - began)
+        self._built = request.serial, points
         return BuildReply(request.serial, data, seconds=time.perf_counter() - began,
                           points=len(points.offsets_ns), degree=points.degree,
-                          relative_error=tuple(points.relative_error_bound().tolist()),
-                          path_deviation=deviation)
+                          relative_error=relative_error)
+
+    @property
+    def deviation_due(self) -> bool:
+        """Whether the path deviation of the last trajectory built is still to be sent."""
+        return self._built is not None
+
+    def path_deviation(self) -> Optional[PathDeviation]:
+        """Return the path deviation of the last trajectory built, once (None: none new)."""
+        if self._built is None:
+            return None
+        (serial, points), self._built = self._built, None
+        return PathDeviation(serial, points_path_deviation(points, PATH_SAMPLES))
 
 
 def _scheduling_first(items: Sequence[WorkItem], planners: Mapping[str, object]
@@ -477,7 +506,8 @@ def serve(connection: Connection, service: Optional[PlanningService] = None) -> 
     Answer the messages of `connection` until it closes.
 
     Plans come first: a BuildRequest waits while another message is waiting (the latest
-    BuildRequest replaces an older one that has not started).
+    BuildRequest replaces an older one that has not started); the path deviation of the last
+    trajectory built is sent once nothing has come for FOLLOW_UP_IDLE_S.
     """
     service = service or PlanningService()
     build: Optional[BuildRequest] = None
@@ -485,6 +515,9 @@ def serve(connection: Connection, service: Optional[PlanningService] = None) -> 
         if build is not None and not connection.poll(0.0):
             request, build = build, None
             connection.send(service.handle(request))
+            continue
+        if build is None and service.deviation_due and not connection.poll(FOLLOW_UP_IDLE_S):
+            connection.send(service.path_deviation())
             continue
         try:
             message = connection.recv()
@@ -533,6 +566,8 @@ def _reply_key(message: object) -> Tuple[str, int]:
         return 'setup', message.generation
     if isinstance(message, (PlanRequest, PlanReply)):
         return 'plan', message.serial
+    if isinstance(message, PathDeviation):  # (owed by no request)
+        return 'deviation', message.serial
     return 'build', message.serial
 
 

@@ -97,6 +97,7 @@ from vibration_shaping_ros.nodes.parameters import (
 from vibration_shaping_ros.nodes.planner_process import (
     BuildReply,
     BuildRequest,
+    PathDeviation,
     PlannedMotion,
     PlannerProcess,
     PlanReply,
@@ -256,6 +257,7 @@ class TrajectoryGenerator(Node):
         self._last_synchronization = ''  # how the last batch was synchronised
         # the last ~/planned_trajectory published (its figures; its bytes are let go)
         self._planned_reply = BuildReply(0)
+        self._planned_deviation = PathDeviation(0, 0.0)  # of the last one (its serial's)
 
         self._encoder = SetpointEncoder(self._names)
         self._setpoint_pub = self.create_publisher(JointTrajectory, 'joint_trajectory', 10)
@@ -511,6 +513,10 @@ class TrajectoryGenerator(Node):
             self._on_plan_reply(message)
         elif isinstance(message, BuildReply):
             self._on_build_reply(message)
+        elif isinstance(message, PathDeviation):
+            with self._lock:
+                self._planned_deviation = message
+                self._diagnostics_due = True
         elif isinstance(message, Ready):
             with self._lock:
                 self._diagnostics_due = True
@@ -746,7 +752,7 @@ class TrajectoryGenerator(Node):
             planned_duration, planned_end = self._planned_duration, self._planned_end
             lookahead = self._lookahead
             planning, round_trip = self._planning_s, self._round_trip_s
-            built = self._planned_reply
+            built, deviation = self._planned_reply, self._planned_deviation
             synchronization, shaped = self._last_synchronization, self._shaped
         state = planner.state
         status = DiagnosticStatus()
@@ -768,7 +774,8 @@ class TrajectoryGenerator(Node):
             ('shaper', config.shaper),
             ('synchronization', config.synchronization),
             ('last_synchronization', synchronization),
-            ('path_deviation', f'{built.path_deviation:.3g}'),
+            ('path_deviation', f'{deviation.path_deviation:.3g}'
+             if deviation.serial == built.serial else ''),  # ('': on its way)
             ('trajectory_time_scale', '' if shaped is None else f'{shaped[0]:.6g}'),
             ('trajectory_path_deviation', '' if shaped is None else f'{shaped[1]:.3g}'),
             ('rate_hz', f'{config.rate_hz:g}'),
