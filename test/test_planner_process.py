@@ -315,6 +315,112 @@ def test_a_planned_motion_started_later_is_not_decoded_again():
     np.testing.assert_array_equal(motion.evaluate(times), decode(later.ref).evaluate(times))
 
 
+def built_ahead_case(goals=None, now=2.0):
+    """Return a service that built a trajectory of holds, then planned `goals` at `now`."""
+    worker, plans = service()
+    rest = holds(plans)
+    schedules = {name: (motion.ref,) for name, motion in rest.items()}
+    assert worker.handle(BuildRequest(1, 0, 1.0, schedules)).error is None
+    reply = worker.handle(request(2, rest, goals or {'a': 1.4, 'c': -0.6}, now=now))
+    return worker, schedules, reply
+
+
+def started(schedules, reply, delay):
+    """Return the schedules the stream asks for: the plan's motions started `delay` later."""
+    return {**schedules, **{name: (motion.delayed(delay).ref,)
+                            for name, motion in reply.motions.items()}}
+
+
+def test_a_trajectory_built_ahead_is_the_one_asked_for():
+    """Built right after the plan (the stream's delay unknown), it is the build of the request."""
+    worker, schedules, reply = built_ahead_case()
+    assert worker.ahead_due
+    worker.build_ahead()
+    asked = BuildRequest(3, 1_797_000_000_123_456_789, 2.0 + 0.0037,
+                         started(schedules, reply, 0.0037))
+    ahead = worker.handle(asked)
+    fresh, _, _ = built_ahead_case()  # the same plan, built when asked
+    direct = fresh.handle(asked)
+    assert ahead.ahead and not direct.ahead and ahead.error is None
+    assert (ahead.points, ahead.degree) == (direct.points, direct.degree)
+    np.testing.assert_allclose(ahead.relative_error, direct.relative_error, rtol=1e-6)
+    first, second = (jtc.points_of(deserialize(r.data))[2] for r in (ahead, direct))
+    assert [p.time_ns for p in first] == [p.time_ns for p in second]
+    for field_name in ('positions', 'velocities', 'accelerations'):
+        np.testing.assert_allclose([getattr(p, field_name) for p in first],
+                                   [getattr(p, field_name) for p in second], rtol=0, atol=1e-12)
+    # its path deviation follows as for any build
+    assert worker.path_deviation().serial == 3
+
+
+@pytest.mark.parametrize('change', ['other_schedule', 'two_delays', 'two_delays_late', 'start',
+                                    'moving_joint', 'replan', 'soon_after'])
+def test_a_build_ahead_is_used_only_when_exact(change):
+    """What the stream asks for is built afresh unless it is what was built ahead."""
+    worker, schedules, reply = built_ahead_case()
+    asked = started(schedules, reply, 0.002)
+    start = 2.002
+    if change == 'other_schedule':  # a joint not in the plan has another motion now
+        asked['b'] = (PlannedMotion.of(planners()['b'].hold(0.2, -1.0), True).ref,)
+    elif change.startswith('two_delays'):  # (the start fits one delay, then the other)
+        asked['c'] = (reply.motions['c'].delayed(0.003).ref,)
+        start += 0.001 if change.endswith('late') else 0.0
+    elif change == 'start':
+        start += 1e-6
+    elif change == 'moving_joint':  # b still moves at the plan's now: nothing built ahead
+        moving = (PlannedMotion.of(planners()['b'].plan(0.1, 0.5, 1.95), True).ref,)
+        worker.handle(BuildRequest(3, 0, 1.9, {**schedules, 'b': moving}))
+        reply = worker.handle(request(4, holds(planners()), {'a': 1.4}, now=2.1))
+        asked = {**schedules, 'b': moving, 'a': (reply.motions['a'].delayed(0.002).ref,)}
+        start = 2.102
+    elif change == 'replan':  # from a moving motion: not shifted by the stream's delay
+        moving = reply.motions['a']
+        reply = worker.handle(request(4, {'a': moving}, {'a': -0.3}, now=2.5, replan_at=2.52))
+        assert not worker.ahead_due
+        return
+    elif change == 'soon_after':  # goals keep coming: plans first
+        reply = worker.handle(request(4, holds(planners()), {'b': 0.4}, now=2.0 + 0.01))
+        assert not worker.ahead_due
+        return
+    assert worker.ahead_due
+    worker.build_ahead()
+    built = worker.handle(BuildRequest(5, 0, start, asked))
+    assert built.error is None and not built.ahead
+
+
+def test_serve_builds_ahead_while_idle_and_sends_the_deviation_after():
+    """Through the channel: the reply to a plan, its build ahead, the build, its deviation."""
+    from multiprocessing import Pipe
+    worker, schedules, _ = built_ahead_case()
+    assert worker.path_deviation().serial == 1  # (that build's, out of the way)
+    ours, theirs = Pipe()
+    thread = threading.Thread(target=planner_process.serve, args=(theirs, worker), daemon=True)
+    thread.start()
+    try:
+        rest = holds(planners())
+        ours.send(request(3, rest, {'b': 0.7}, now=3.0))
+        reply = ours.recv()
+        assert isinstance(reply, PlanReply) and reply.error is None
+        time.sleep(0.3)  # (idle: the planner builds the plan's trajectory)
+        ours.send(BuildRequest(4, 0, 3.0 + 0.004, started(schedules, reply, 0.004)))
+        built = ours.recv()
+        assert isinstance(built, BuildReply) and built.ahead and built.error is None
+        began = time.monotonic()
+        deviation = ours.recv()
+        assert isinstance(deviation, PathDeviation) and deviation.serial == 4
+        assert time.monotonic() - began >= planner_process.FOLLOW_UP_IDLE_S * 0.9
+    finally:
+        ours.close()
+        thread.join(timeout=5.0)
+    assert not thread.is_alive()  # (it ends when the channel closes)
+
+
+def deserialize(data):
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import JointTrajectory
+    return deserialize_message(data, JointTrajectory)
+
+
 def test_the_planner_process_imports_no_rclpy(tmp_path):
     """What the child runs: plan and build, in a fresh interpreter, and rclpy is not loaded."""
     script = tmp_path / 'probe.py'

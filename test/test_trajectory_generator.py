@@ -794,6 +794,7 @@ def test_diagnostics_report_state(harness):
                             timeout=3.0)
     status, values = harness.last_status()
     assert values['planned_interpolation'] == 'quintic'
+    assert values['planned_built_ahead'] == 'false'  # (the first build: nothing was before)
     bound = dict(item.split() for item in values['planned_error_bound'].split(', '))
     assert list(bound) == ['position', 'velocity', 'acceleration', 'jerk']
     assert 0.0 <= float(bound['position']) <= 1e-7

@@ -14,7 +14,9 @@ vibration_shaping_ros.nodes.planner_process FD PARENT_PID`` and imports only the
                                                     + its SampleTable (plain floats)
     tick: SampleTable.state, publish bytes
     ~/planned_trajectory <- BuildReply <---------   PlanningService.build (numpy + CDR)
-                        BuildRequest  ----------->  (schedules of every joint)
+                        BuildRequest  ----------->  (schedules of every joint; a plan from
+                                                    rest is built ahead while its reply
+                                                    travels: build_ahead)
     diagnostics <- PathDeviation  <-------------   (when idle: the built path's deviation)
 
 The channel is one socket pair carrying pickled messages (multiprocessing.connection). What
@@ -36,6 +38,7 @@ from __future__ import annotations
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+import math
 from multiprocessing.connection import Connection
 import os
 import pickle
@@ -71,6 +74,10 @@ PATH_SAMPLES = 16  # instants per segment of a built trajectory its path deviati
 #: s without a message before the planner computes the path deviation of what it built: not
 #: while the node publishes the trajectory and its subscribers take it (2 cores are shared).
 FOLLOW_UP_IDLE_S = 0.02
+#: s (motion time) since the previous PlanRequest for a plan's trajectory to be built ahead:
+#: while goals keep coming the planner keeps itself for plans (their builds wait anyway).
+AHEAD_QUIET_S = 0.05
+AHEAD_TOLERANCE_S = 1e-9  # how far the stream's start may be from the plan's now + delay
 
 
 # ---------------------------------------------------------------------------------------------
@@ -231,6 +238,7 @@ class BuildReply:
     quintic, 3 cubic), `relative_error` the bound on how far that interpolation may be from
     the motion (position relative to the range of motion, velocity, acceleration and jerk to
     their limits; largest over the joints). Its path deviation follows in a PathDeviation.
+    `ahead`: the points were built ahead, right after the plan (PlanningService.build_ahead).
     """
 
     serial: int
@@ -240,6 +248,7 @@ class BuildReply:
     points: int = 0
     degree: int = 0
     relative_error: Tuple[float, ...] = ()
+    ahead: bool = False
 
 
 @dataclass(frozen=True)
@@ -274,6 +283,12 @@ class PlanningService:
         self._setup: Optional[Setup] = None
         self._decoded: 'OrderedDict[MotionRef, ShapedMotion]' = OrderedDict()
         self._built: Optional[Tuple[int, ControllerPoints]] = None  # (serial, points)
+        self._served: Dict[str, Tuple[MotionRef, ...]] = {}  # the schedules of the last build
+        self._last_plan = -math.inf  # `now` of the last PlanRequest
+        self._candidate: Optional[Tuple[float, Dict[str, MotionRef]]] = None  # to build ahead
+        # (now, the plan's joints, every joint's motion, its points) of a build ahead
+        self._ahead: Optional[Tuple[float, frozenset, Dict[str, Tuple[MotionRef, ...]],
+                                    ControllerPoints]] = None
 
     def handle(self, message: object) -> object:
         """Return the reply to one message."""
@@ -413,6 +428,10 @@ class PlanningService:
         except Exception:  # a bug must not end the planner: the stream reports it
             return PlanReply(request.serial, error=traceback.format_exc(),
                              seconds=time.perf_counter() - began)
+        quiet, self._last_plan = request.now - self._last_plan >= AHEAD_QUIET_S, request.now
+        self._candidate, self._ahead = None, None
+        if quiet and planned and not failed and all(m.from_rest for m in planned.values()):
+            self._candidate = request.now, {name: m.ref for name, m in planned.items()}
         return PlanReply(request.serial, planned, failed, seconds=time.perf_counter() - began,
                          synchronization=synchronization, note=note, shaped=shaped)
 
@@ -466,9 +485,13 @@ class PlanningService:
         began = time.perf_counter()
         try:
             setup = self._setup
-            schedules = [[self._motion(ref) for ref in request.schedules[name]]
-                         for name in setup.joint_names]
-            points = controller_points(schedules, request.start)
+            points = self._built_ahead(request)
+            ahead = points is not None
+            if not ahead:
+                schedules = [[self._motion(ref) for ref in request.schedules[name]]
+                             for name in setup.joint_names]
+                points = controller_points(schedules, request.start)
+            self._served = {name: tuple(request.schedules[name]) for name in setup.joint_names}
             data = encode_joint_trajectory(request.stamp_ns, setup.joint_names,
                                            points.offsets_ns, points.positions,
                                            points.velocities, points.accelerations)
@@ -479,7 +502,62 @@ class PlanningService:
         self._built = request.serial, points
         return BuildReply(request.serial, data, seconds=time.perf_counter() - began,
                           points=len(points.offsets_ns), degree=points.degree,
-                          relative_error=relative_error)
+                          relative_error=relative_error, ahead=ahead)
+
+    @property
+    def ahead_due(self) -> bool:
+        """Whether the last plan's trajectory may be built ahead (build_ahead)."""
+        return self._candidate is not None
+
+    def build_ahead(self) -> None:
+        """
+        Build the points of the last plan before the stream asks for them, where that is exact.
+
+        A plan from rest, after a quiet spell (AHEAD_QUIET_S): the stream starts its motions
+        `delay` later (the plan's round trip) and asks for the points from that instant; every
+        joint not in the plan rests by the plan's `now`, in the schedule it had in the last
+        build. The points of the motions started `delay` later from `now + delay` are then
+        those of the motions as planned from `now` (to rounding), whatever the delay. `build`
+        uses them if its request is that (its schedules, one common delay).
+        """
+        candidate, self._candidate = self._candidate, None
+        if candidate is None or self._setup is None:
+            return
+        now, refs = candidate
+        schedules = {name: (ref,) for name, ref in refs.items()}
+        for name in self._setup.joint_names:
+            if name not in refs:
+                served = self._served.get(name)
+                if served is None or self._motion(served[-1]).end_time > now:
+                    return
+                schedules[name] = served
+        try:
+            points = controller_points([[self._motion(ref) for ref in schedules[name]]
+                                        for name in self._setup.joint_names], now)
+        except Exception:  # (the build asked for reports it)
+            return
+        self._ahead = now, frozenset(refs), schedules, points
+
+    def _built_ahead(self, request: BuildRequest) -> Optional[ControllerPoints]:
+        """Return the points built ahead if they are those `request` asks for, else None."""
+        ahead, self._ahead = self._ahead, None
+        if ahead is None:
+            return None
+        now, planned, schedules, points = ahead
+        delays = set()
+        for name, schedule in request.schedules.items():
+            if name in planned:  # the stream started it later: by how much
+                if len(schedule) != 1 or schedule[0].payload != schedules[name][0].payload:
+                    return None
+                delays.add(schedule[0].delay)
+            elif tuple(schedule) != schedules[name]:
+                return None
+        if len(delays) != 1:
+            return None
+        delay = delays.pop()
+        if abs(request.start - (now + delay)) > AHEAD_TOLERANCE_S:
+            return None
+        return replace(points, times=points.times + delay)
 
     @property
     def deviation_due(self) -> bool:
@@ -506,8 +584,10 @@ def serve(connection: Connection, service: Optional[PlanningService] = None) -> 
     Answer the messages of `connection` until it closes.
 
     Plans come first: a BuildRequest waits while another message is waiting (the latest
-    BuildRequest replaces an older one that has not started); the path deviation of the last
-    trajectory built is sent once nothing has come for FOLLOW_UP_IDLE_S.
+    BuildRequest replaces an older one that has not started). Idle, the planner builds the
+    trajectory of a plan ahead, while the reply travels and the stream commits it
+    (PlanningService.build_ahead), and sends the path deviation of the last trajectory built
+    once nothing has come for FOLLOW_UP_IDLE_S.
     """
     service = service or PlanningService()
     build: Optional[BuildRequest] = None
@@ -515,6 +595,9 @@ def serve(connection: Connection, service: Optional[PlanningService] = None) -> 
         if build is not None and not connection.poll(0.0):
             request, build = build, None
             connection.send(service.handle(request))
+            continue
+        if build is None and service.ahead_due and not connection.poll(0.0):
+            service.build_ahead()
             continue
         if build is None and service.deviation_due and not connection.poll(FOLLOW_UP_IDLE_S):
             connection.send(service.path_deviation())

@@ -797,6 +797,7 @@ class TrajectoryGenerator(Node):
             ('planner_round_trip_s', f'{round_trip:.6f}'),
             ('planned_points', str(built.points)),
             ('planned_interpolation', {QUINTIC: 'quintic', CUBIC: 'cubic'}.get(built.degree, '')),
+            ('planned_built_ahead', 'true' if built.ahead else 'false'),
             ('planned_error_bound', ', '.join(
                 f'{name} {value:.1e}' for name, value in zip(
                     ('position', 'velocity', 'acceleration', 'jerk'), built.relative_error))),
