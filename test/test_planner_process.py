@@ -344,7 +344,9 @@ def test_a_trajectory_built_ahead_is_the_one_asked_for():
     assert ahead.ahead and not direct.ahead and ahead.error is None
     assert (ahead.points, ahead.degree) == (direct.points, direct.degree)
     np.testing.assert_allclose(ahead.relative_error, direct.relative_error, rtol=1e-6)
-    first, second = (jtc.points_of(deserialize(r.data))[2] for r in (ahead, direct))
+    (stamp, _, first), (_, _, second) = (jtc.points_of(deserialize(r.data))
+                                         for r in (ahead, direct))
+    assert stamp == asked.stamp_ns  # (built before the stamp was known, stamped now)
     assert [p.time_ns for p in first] == [p.time_ns for p in second]
     for field_name in ('positions', 'velocities', 'accelerations'):
         np.testing.assert_allclose([getattr(p, field_name) for p in first],

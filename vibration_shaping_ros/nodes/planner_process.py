@@ -59,7 +59,7 @@ from vibration_shaping_ros.core.synchronization import (check_phase, phase_plann
                                                         points_path_deviation)
 from vibration_shaping_ros.core.trajectory_shaping import (JointModel, JointTrajectory,
                                                            shape_trajectory, ShapedTrajectory)
-from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory
+from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory, stamp_into
 
 PARENT_CHECK_S = 0.5
 #: The planner process runs this much nicer than the node (os.nice): where the two compete for
@@ -286,9 +286,10 @@ class PlanningService:
         self._served: Dict[str, Tuple[MotionRef, ...]] = {}  # the schedules of the last build
         self._last_plan = -math.inf  # `now` of the last PlanRequest
         self._candidate: Optional[Tuple[float, Dict[str, MotionRef]]] = None  # to build ahead
-        # (now, the plan's joints, every joint's motion, its points) of a build ahead
+        # (now, the plan's joints, every joint's schedule, (points, message, error bound)) of a
+        # build ahead (its message stamped 0)
         self._ahead: Optional[Tuple[float, frozenset, Dict[str, Tuple[MotionRef, ...]],
-                                    ControllerPoints]] = None
+                                    Tuple[ControllerPoints, bytearray, Tuple[float, ...]]]] = None
 
     def handle(self, message: object) -> object:
         """Return the reply to one message."""
@@ -485,24 +486,24 @@ class PlanningService:
         began = time.perf_counter()
         try:
             setup = self._setup
-            points = self._built_ahead(request)
-            ahead = points is not None
-            if not ahead:
+            ahead = self._built_ahead(request)
+            if ahead is None:
                 schedules = [[self._motion(ref) for ref in request.schedules[name]]
                              for name in setup.joint_names]
                 points = controller_points(schedules, request.start)
+                data, relative_error = _encoded(request.stamp_ns, setup.joint_names, points)
+            else:
+                points, encoded, relative_error = ahead
+                stamp_into(encoded, request.stamp_ns)
+                data = bytes(encoded)
             self._served = {name: tuple(request.schedules[name]) for name in setup.joint_names}
-            data = encode_joint_trajectory(request.stamp_ns, setup.joint_names,
-                                           points.offsets_ns, points.positions,
-                                           points.velocities, points.accelerations)
-            relative_error = tuple(points.relative_error_bound().tolist())
         except Exception:
             return BuildReply(request.serial, error=traceback.format_exc(),
                               seconds=time.perf_counter() - began)
         self._built = request.serial, points
         return BuildReply(request.serial, data, seconds=time.perf_counter() - began,
                           points=len(points.offsets_ns), degree=points.degree,
-                          relative_error=relative_error, ahead=ahead)
+                          relative_error=relative_error, ahead=ahead is not None)
 
     @property
     def ahead_due(self) -> bool:
@@ -534,16 +535,18 @@ class PlanningService:
         try:
             points = controller_points([[self._motion(ref) for ref in schedules[name]]
                                         for name in self._setup.joint_names], now)
+            data, relative_error = _encoded(0, self._setup.joint_names, points)
         except Exception:  # (the build asked for reports it)
             return
-        self._ahead = now, frozenset(refs), schedules, points
+        self._ahead = now, frozenset(refs), schedules, (points, bytearray(data), relative_error)
 
-    def _built_ahead(self, request: BuildRequest) -> Optional[ControllerPoints]:
-        """Return the points built ahead if they are those `request` asks for, else None."""
+    def _built_ahead(self, request: BuildRequest
+                     ) -> Optional[Tuple[ControllerPoints, bytearray, Tuple[float, ...]]]:
+        """Return what was built ahead (points, message, error) if `request` asks for it."""
         ahead, self._ahead = self._ahead, None
         if ahead is None:
             return None
-        now, planned, schedules, points = ahead
+        now, planned, schedules, (points, data, relative_error) = ahead
         delays = set()
         for name, schedule in request.schedules.items():
             if name in planned:  # the stream started it later: by how much
@@ -557,7 +560,7 @@ class PlanningService:
         delay = delays.pop()
         if abs(request.start - (now + delay)) > AHEAD_TOLERANCE_S:
             return None
-        return replace(points, times=points.times + delay)
+        return replace(points, times=points.times + delay), data, relative_error
 
     @property
     def deviation_due(self) -> bool:
@@ -570,6 +573,14 @@ class PlanningService:
             return None
         (serial, points), self._built = self._built, None
         return PathDeviation(serial, points_path_deviation(points, PATH_SAMPLES))
+
+
+def _encoded(stamp_ns: int, joint_names: Sequence[str], points: ControllerPoints
+             ) -> Tuple[bytes, Tuple[float, ...]]:
+    """Return the message of `points` stamped `stamp_ns`, and their relative error bound."""
+    return (encode_joint_trajectory(stamp_ns, joint_names, points.offsets_ns, points.positions,
+                                    points.velocities, points.accelerations),
+            tuple(points.relative_error_bound().tolist()))
 
 
 def _scheduling_first(items: Sequence[WorkItem], planners: Mapping[str, object]

@@ -147,6 +147,11 @@ def encode_joint_trajectory(stamp_ns: int, joint_names: Sequence[str],
     return bytes(writer.buffer) + b''.join(chunks)
 
 
+def stamp_into(buffer: bytearray, stamp_ns: int) -> None:
+    """Overwrite the header stamp (integer ns) of a serialized message that starts with one."""
+    _STAMP.pack_into(buffer, _ORIGIN, *_split_ns(stamp_ns))
+
+
 class SetpointEncoder:
     """
     One-point JointTrajectory (time_from_start 0): positions, velocities, accelerations.
@@ -169,7 +174,6 @@ class SetpointEncoder:
         start = len(writer.buffer)
         state = ('positions', 'velocities', 'accelerations')
         fields, _ = _point_layout(start - _ORIGIN, joints, state)
-        self._stamp_at = _ORIGIN
         self._values = struct.Struct(f'<{joints}d')
         self._at: List[int] = [start + fields[name] for name in state]
 
@@ -177,7 +181,7 @@ class SetpointEncoder:
                accelerations: Sequence[float]) -> bytes:
         """Return the message stamped `stamp_ns` (integer ns) with these values."""
         buffer = self._buffer
-        _STAMP.pack_into(buffer, self._stamp_at, *divmod(stamp_ns, _NS))
+        stamp_into(buffer, stamp_ns)
         values, (p, v, a) = self._values, self._at
         values.pack_into(buffer, p, *positions)
         values.pack_into(buffer, v, *velocities)
