@@ -6,6 +6,7 @@ and positive), never a timing.
 """
 import json
 import math
+import os
 
 import pytest
 
@@ -91,6 +92,13 @@ def test_params_file_for_the_node():
     yaml = pytest.importorskip('yaml')
     values = yaml.safe_load(bench.params_yaml('damped_jerk+zv'))['trajectory_generator'][
         'ros__parameters']
+    assert 'stream_cpus' not in values and 'planner_cpus' not in values  # (not pinned)
+    pinned = yaml.safe_load(bench.params_yaml('damped_jerk+zv', cpus=((0,), (1, 2))))[
+        'trajectory_generator']['ros__parameters']
+    assert (pinned['stream_cpus'], pinned['planner_cpus']) == ([0], [1, 2])
+    stream, planner = bench.default_pinning()
+    usable = sorted(os.sched_getaffinity(0))
+    assert (stream, planner) == (((usable[0],), (usable[1],)) if len(usable) > 1 else ((), ()))
     assert values['rate_hz'] == 1000.0
     assert (values['profile'], values['shaper']) == ('damped_jerk', 'zv')
     assert len(values['joint_names']) == 6

@@ -185,6 +185,10 @@ BAD_YAML = {
     'unknown synchronization': ((OWN, 'synchronization'), 'both', 'synchronization'),
     'the replaced synchronize_joints': ((OWN, 'synchronize_joints'), True,
                                         'synchronize_joints'),
+    'a CPU that is not usable': ((OWN, 'planner_cpus'), [max(os.sched_getaffinity(0)) + 1],
+                                 'planner_cpus'),
+    'a CPU listed twice': ((OWN, 'stream_cpus'), [0, 0], 'stream_cpus'),
+    'a negative CPU': ((OWN, 'stream_cpus'), [-1], 'stream_cpus'),
 }
 
 
@@ -870,6 +874,76 @@ def test_installed_executable_end_to_end(rclpy_context, monkeypatch, tmp_path):
     assert 'Traceback' not in text, text
     assert 'goal elbow=0.5' in text, text
     assert 'profile=damped_jerk shaper=zv rate_hz=500' in text, text  # its YAML section
+
+
+def allowed_cpus(pid, task=None):
+    """Return the Cpus_allowed_list of a process (or one of its threads) from /proc."""
+    path = f'/proc/{pid}/status' if task is None else f'/proc/{pid}/task/{task}/status'
+    with open(path) as stream:
+        for line in stream:
+            if line.startswith('Cpus_allowed_list:'):
+                return line.split(':', 1)[1].strip()
+    raise AssertionError(f'no Cpus_allowed_list in {path}')
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason='needs two usable CPUs')
+def test_installed_executable_pins_its_processes(rclpy_context, monkeypatch, tmp_path):
+    """stream_cpus, planner_cpus: every thread of the node on one CPU, the planner on another."""
+    from rclpy.parameter_client import AsyncParameterClient
+
+    stream, planner = sorted(os.sched_getaffinity(0))[:2]
+    executable, env = installed_executable(monkeypatch, 'trajectory_generator')
+    namespace = unique_namespace()
+    process = subprocess.Popen([executable, '--ros-args', '--params-file', str(CONFIG),
+                                '-r', f'__ns:={namespace}', '-p', f'stream_cpus:=[{stream}]',
+                                '-p', f'planner_cpus:=[{planner}]'],
+                               cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    probe = Node('pin_probe', context=rclpy_context, namespace=namespace)
+    setpoints = []
+    probe.create_subscription(JointTrajectory, 'joint_trajectory', setpoints.append, 100)
+    executor = make_executor(rclpy_context)
+    executor.add_node(probe)
+    try:
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and not (setpoints and planner_processes(process.pid)):
+            assert process.poll() is None, 'the executable exited early'
+            executor.spin_once(timeout_sec=0.02)
+        children = planner_processes(process.pid)
+        assert setpoints and len(children) == 1
+        threads = os.listdir(f'/proc/{process.pid}/task')
+        assert len(threads) > 1  # (the middleware's and the planner reader's too)
+        assert {allowed_cpus(process.pid, task) for task in threads} == {str(stream)}
+        # the planner: moved at its start, every thread of its own once it has its Setup
+
+        def planner_on(cpus):
+            return {allowed_cpus(children[0], task)
+                    for task in os.listdir(f'/proc/{children[0]}/task')} == {cpus}
+
+        assert wait_for(lambda: planner_on(str(planner)), timeout=30.0)
+        # changed at run time: both move at once (empty: every CPU usable at the start)
+        client = AsyncParameterClient(probe, f'{namespace}/trajectory_generator')
+        assert client.wait_for_services(timeout_sec=10.0)
+        future = client.set_parameters_atomically([
+            Parameter('stream_cpus', Parameter.Type.INTEGER_ARRAY, []),
+            Parameter('planner_cpus', value=[stream])])
+        while not future.done():
+            executor.spin_once(timeout_sec=0.02)
+        assert future.result().result.successful, future.result().result.reason
+        assert wait_for(lambda: planner_on(str(stream)), timeout=10.0)
+        everywhere = allowed_cpus(os.getpid())  # (this test's own, never pinned)
+        assert {allowed_cpus(process.pid, task)
+                for task in os.listdir(f'/proc/{process.pid}/task')} == {everywhere}
+    finally:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=15.0)
+        finally:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+            executor.shutdown()
+            probe.destroy_node()
 
 
 def planner_processes(parent):

@@ -54,6 +54,7 @@ from vibration_shaping_ros.core.methods import PROFILES
 from vibration_shaping_ros.core.schedule import FrequencySchedule
 from vibration_shaping_ros.core.shapers import SHAPER_NAMES
 from vibration_shaping_ros.core.synchronization import check_phase, SYNCHRONIZATIONS
+from vibration_shaping_ros.nodes.affinity import check_cpus
 
 #: Per-joint parameter suffixes (``joints.<name>.<suffix>``).
 MODE_KEYS = ('frequencies_hz', 'damping_ratios')
@@ -111,6 +112,8 @@ class GeneratorConfig:
     initial_positions: Tuple[float, ...]
     planners: Mapping[str, Any]  # joint -> core MotionPlanner, AutoPlanner or scheduled_planner
     synchronization: str = DEFAULT_SYNCHRONIZATION
+    stream_cpus: Tuple[int, ...] = ()  # CPUs of the node's process (empty: not pinned)
+    planner_cpus: Tuple[int, ...] = ()  # CPUs of the planner process (empty: not pinned)
 
     @property
     def joint_names(self) -> Tuple[str, ...]:
@@ -271,6 +274,14 @@ def declare_generator_parameters(node: Node) -> List[str]:
         Parameter.Type.DOUBLE_ARRAY, 'Positions held at start-up, parallel to joint_names '
         '(default: zeros)', 'one per joint, inside the position bounds; read-only',
         read_only=True))
+    for name, what in (('stream_cpus', "the node's process (goal intake, 1 kHz stream)"),
+                       ('planner_cpus', 'the planner process')):
+        _declare(node, name, Parameter.Type.INTEGER_ARRAY, _descriptor(
+            Parameter.Type.INTEGER_ARRAY, f'CPUs {what} runs on (empty, the default: every '
+            'CPU the node could use at its start); disjoint sets keep planning off the '
+            "stream's core", 'CPU numbers the node could use at its start, each once'))
+        if _value(node, name) is None:  # (the get_parameters service needs every name set)
+            node.set_parameters([Parameter(name, Parameter.Type.INTEGER_ARRAY, [])])
     return names
 
 
@@ -308,7 +319,7 @@ def generator_parameter_names(names: Sequence[str]) -> List[str]:
     """Return every parameter name of the trajectory generator."""
     return (['joint_names'] + joint_parameter_names(names)
             + ['rate_hz', 'profile', 'shaper', 'initial_positions', 'auto_tolerance',
-               'auto_uncertainty', 'synchronization'])
+               'auto_uncertainty', 'synchronization', 'stream_cpus', 'planner_cpus'])
 
 
 def _check_joint_names(names: Sequence[str]) -> None:
@@ -545,9 +556,18 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
             check_phase(list(planners.values()))
         except ValueError as error:
             raise ParameterError('synchronization', str(error)) from None
+    cpus = {}
+    for name in ('stream_cpus', 'planner_cpus'):
+        listed = values.get(name) or []
+        if not all(isinstance(cpu, int) and cpu >= 0 for cpu in listed):
+            raise ParameterError(name, f'must list CPU numbers (integers >= 0), got {listed!r}')
+        why = check_cpus(listed)
+        if why:
+            raise ParameterError(name, why)
+        cpus[name] = tuple(int(cpu) for cpu in listed)
     return GeneratorConfig(joints=joints, rate_hz=rate_hz, profile=profile,
                            shaper=shaper, initial_positions=tuple(initial), planners=planners,
-                           synchronization=synchronization)
+                           synchronization=synchronization, **cpus)
 
 
 def generator_config_from_node(node: Node) -> GeneratorConfig:

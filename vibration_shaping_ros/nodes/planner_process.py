@@ -59,6 +59,7 @@ from vibration_shaping_ros.core.synchronization import (check_phase, phase_plann
                                                         points_path_deviation)
 from vibration_shaping_ros.core.trajectory_shaping import (JointModel, JointTrajectory,
                                                            shape_trajectory, ShapedTrajectory)
+from vibration_shaping_ros.nodes.affinity import pin_process
 from vibration_shaping_ros.nodes.trajectory_cdr import encode_joint_trajectory, stamp_into
 
 PARENT_CHECK_S = 0.5
@@ -92,6 +93,7 @@ class Setup:
     joint_names: Tuple[str, ...]
     planners: Mapping[str, object]  # joint -> parameters.GeneratorConfig.planners
     synchronization: str = 'none'  # core/synchronization.SYNCHRONIZATIONS
+    cpus: Tuple[int, ...] = ()  # the CPUs the planner runs on (empty: as it started)
 
 
 @dataclass(frozen=True)
@@ -307,6 +309,7 @@ class PlanningService:
             prepare = getattr(planner, 'prepare', None)
             if prepare is not None:
                 prepare()
+        pin_process(setup.cpus)
         self._setup = setup
         return Ready(setup.generation, os.getpid())
 
@@ -734,6 +737,11 @@ class PlannerProcess:
             raise
         finally:
             theirs.close()
+        if self._setup.cpus:  # (at once, off the stream's CPUs while it starts up; it pins
+            try:              # every thread of its own on configure)
+                os.sched_setaffinity(self._process.pid, self._setup.cpus)
+            except OSError:  # (it has already exited: the reader thread reports it)
+                pass
         self._connection = Connection(ours.detach())
         self._owed = {}
         self._send(self._setup, max(self._timeout, START_TIMEOUT_S))

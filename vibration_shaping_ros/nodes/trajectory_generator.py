@@ -85,6 +85,7 @@ from trajectory_msgs.msg import JointTrajectory
 from vibration_shaping_ros.core.hermite import CUBIC, QUINTIC
 from vibration_shaping_ros.core.trajectory_shaping import JointTrajectory as TrajectoryInput
 from vibration_shaping_ros.core.trajectory_shaping import validate_trajectory
+from vibration_shaping_ros.nodes.affinity import pin_process, usable_cpus
 from vibration_shaping_ros.nodes.parameters import (
     declare_generator_parameters,
     generator_config_from_node,
@@ -203,6 +204,9 @@ class TrajectoryGenerator(Node):
         self._generation = 0  # bumped on every accepted parameter change
         self._lock = threading.Lock()  # shared by the executor and the planner's reader thread
         self._stopping = False
+        # The stream's CPUs (the middleware's threads so far and all later ones); the planner
+        # gets its own, or else every CPU this process could use before.
+        pin_process(self._config.stream_cpus or usable_cpus())
         # First the planner process: it starts up while the rest is set up.
         self._planner = PlannerProcess(self._setup(), self._on_planner_message,
                                        self._on_planner_fault, PLANNER_TIMEOUT, PLANNER_COMMAND)
@@ -333,11 +337,13 @@ class TrajectoryGenerator(Node):
     def _setup(self) -> Setup:
         config = self._config
         return Setup(self._generation, self._names, dict(config.planners),
-                     config.synchronization)
+                     config.synchronization,
+                     config.planner_cpus or tuple(sorted(usable_cpus())))
 
     # ---- parameters -------------------------------------------------------------------------
 
     def _apply_config(self, config: GeneratorConfig) -> None:
+        pin_process(config.stream_cpus or usable_cpus())
         with self._lock:
             self._config = config
             self._generation += 1

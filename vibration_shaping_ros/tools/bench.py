@@ -70,6 +70,7 @@ PLAN_METHODS = ('damped_jerk+zv', 'ruckig+zvd')
 DEFAULT_ROS_METHOD = 'damped_jerk+zv'
 RATE_HZ = 1000.0
 LATE_MARGIN = 0.5e-3  # s: a period longer than 1/rate + this is late
+Pinning = Tuple[Tuple[int, ...], Tuple[int, ...]]  # (stream CPUs, planner CPUs); empty: any
 
 TARGETS = {
     'plan_median_s': 1e-3,
@@ -417,8 +418,8 @@ def run_core(settings: Settings) -> Dict[str, Any]:
 
 
 def params_yaml(method: str, rate_hz: float = RATE_HZ,
-                joints: Sequence[BenchJoint] = JOINTS) -> str:
-    """Return the generator's parameter file (YAML) for the benchmark joints."""
+                joints: Sequence[BenchJoint] = JOINTS, cpus: Pinning = ((), ())) -> str:
+    """Return the generator's parameter file (YAML) for the benchmark joints (`cpus`: pinning)."""
     profile, _, shaper = method.partition('+')
     lines = [f'{NODE_NAME}:', '  ros__parameters:',
              f'    joint_names: [{", ".join(joint.name for joint in joints)}]',
@@ -439,7 +440,15 @@ def params_yaml(method: str, rate_hz: float = RATE_HZ,
               f'    profile: {profile}',
               f'    shaper: {shaper or "none"}',
               f'    initial_positions: [{", ".join(repr(j.home) for j in joints)}]']
+    lines += [f'    {name}: [{", ".join(str(cpu) for cpu in listed)}]'
+              for name, listed in zip(('stream_cpus', 'planner_cpus'), cpus) if listed]
     return '\n'.join(lines) + '\n'
+
+
+def default_pinning() -> Pinning:
+    """Return (stream CPUs, planner CPUs): one usable CPU each where there are two or more."""
+    usable = sorted(os.sched_getaffinity(0))
+    return ((usable[0],), (usable[1],)) if len(usable) >= 2 else ((), ())
 
 
 def find_executable(package: str = PACKAGE, name: str = EXECUTABLE) -> str:
@@ -610,8 +619,9 @@ class RosBench:
     """Drive the installed trajectory_generator from a probe node and record its stream."""
 
     def __init__(self, method: str, seconds: float, goals: int, hold_seconds: float,
-                 log: Callable[[str], None]) -> None:
+                 log: Callable[[str], None], cpus: Pinning = ((), ())) -> None:
         self.method = method
+        self.cpus = cpus
         self.seconds = seconds
         self.goals = goals
         self.hold_seconds = hold_seconds
@@ -645,7 +655,7 @@ class RosBench:
         executable = find_executable()
         params = os.path.join(workdir, 'bench_params.yaml')
         with open(params, 'w') as stream:
-            stream.write(params_yaml(self.method))
+            stream.write(params_yaml(self.method, cpus=self.cpus))
         self.output = open(os.path.join(workdir, 'generator.log'), 'w+')
         self.process = subprocess.Popen(
             [executable, '--ros-args', '--params-file', params],
@@ -778,6 +788,7 @@ class RosBench:
                 result.update({'executor': type(self.executor).__name__, 'startup_s': startup,
                                'domain_id': domain,
                                'method': self.method, 'rate_hz': RATE_HZ,
+                               'cpus': [list(listed) for listed in self.cpus],
                                'joints': len(self.names),
                                'modes_per_joint': len(JOINTS[0].modes)})
                 return result
@@ -932,7 +943,7 @@ def analyse_ros(bench: RosBench, raw: Dict[str, Any]) -> Dict[str, Any]:
     positions = np.array(records.positions, dtype=float)
     period = bench.period
     result = {key: raw[key] for key in ('executor', 'startup_s', 'domain_id', 'method', 'rate_hz',
-                                        'joints', 'modes_per_joint')}
+                                        'joints', 'modes_per_joint', 'cpus')}
     windows = {}
     for name, window in raw['windows'].items():
         span = slice(window['first'], window['last'])
@@ -1055,9 +1066,9 @@ def _against_plan(plan: Dict[str, Any], stamp: np.ndarray, positions: np.ndarray
 
 
 def run_ros(method: str, seconds: float, goals: int, hold_seconds: float,
-            log: Callable[[str], None]) -> Dict[str, Any]:
-    """Run the ROS benchmark and analyse it."""
-    bench = RosBench(method, seconds, goals, hold_seconds, log)
+            log: Callable[[str], None], cpus: Pinning = ((), ())) -> Dict[str, Any]:
+    """Run the ROS benchmark and analyse it (the generator pinned to `cpus`)."""
+    bench = RosBench(method, seconds, goals, hold_seconds, log, cpus)
     return analyse_ros(bench, bench.run())
 
 
@@ -1199,9 +1210,19 @@ def format_report(report: Dict[str, Any]) -> str:
     return '\n'.join(out) + '\n'
 
 
+def _pinning_text(cpus: Sequence[Sequence[int]]) -> str:
+    """Return how the generator's processes were pinned, in words."""
+    stream, planner = cpus
+    if not stream and not planner:
+        return 'not pinned'
+    return (f'stream on CPU {", ".join(map(str, stream)) or "any"}, planner on CPU '
+            f'{", ".join(map(str, planner)) or "any"}')
+
+
 def _format_ros(ros: Dict[str, Any]) -> List[str]:
     out = ['', f'ROS (installed {EXECUTABLE}, {ros["joints"]} joints x '
                f'{ros["modes_per_joint"]} modes, {ros["method"]}, rate_hz {ros["rate_hz"]:g}; '
+               f'{_pinning_text(ros["cpus"])}; '
                f'probe on {ros["executor"]}, domain {ros["domain_id"]}; '
                f'start-up {ros["startup_s"]:.2f} s; '
                f'{ros["goals_sent"]} goals and {ros["storm_goals"]} storm goals sent, '
@@ -1268,8 +1289,9 @@ def _format_ros(ros: Dict[str, Any]) -> List[str]:
 
 def run(quick: bool = False, ros: bool = False, seconds: Optional[float] = None,
         goals: Optional[int] = None, method: str = DEFAULT_ROS_METHOD,
-        log: Callable[[str], None] = lambda text: None) -> Dict[str, Any]:
-    """Run the benchmarks; return the report (JSON-ready)."""
+        log: Callable[[str], None] = lambda text: None,
+        cpus: Optional[Pinning] = None) -> Dict[str, Any]:
+    """Run the benchmarks; return the report (JSON-ready). `cpus`: default_pinning()."""
     settings = QUICK if quick else FULL
     if ros:
         try:
@@ -1284,7 +1306,8 @@ def run(quick: bool = False, ros: bool = False, seconds: Optional[float] = None,
         seconds = (3.0 if quick else 30.0) if seconds is None else seconds
         goals = (10 if quick else 50) if goals is None else goals
         hold = max(2.0, min(10.0, seconds / 5.0))
-        report['ros'] = run_ros(method, seconds, goals, hold, log)
+        report['ros'] = run_ros(method, seconds, goals, hold, log,
+                                default_pinning() if cpus is None else cpus)
         report['machine']['rclpy'] = _version('ros-jazzy-rclpy', 'rclpy')
     else:
         report['ros'] = None
@@ -1318,6 +1341,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='goals of the --ros latency benchmark (default 50, --quick 10)')
     parser.add_argument('--method', default=None,
                         help='--ros node profile+shaper (default damped_jerk+zv)')
+    parser.add_argument('--no-pin', action='store_true',
+                        help='--ros: leave the generator unpinned (default: its stream on '
+                             'the first usable CPU, its planner on the second)')
 
 
 def run_command(args: argparse.Namespace, out: TextIO) -> None:
@@ -1329,5 +1355,6 @@ def run_command(args: argparse.Namespace, out: TextIO) -> None:
     method = args.method or DEFAULT_ROS_METHOD
     MotionPlanner.from_method(method, JointLimits(1.0, 1.0, 1.0), [Mode(1.0, 0.0)])
     report = run(quick=args.quick, ros=args.ros, seconds=args.seconds, goals=args.goals,
-                 method=method, log=lambda text: sys.stderr.write(f'bench: {text}\n'))
+                 method=method, log=lambda text: sys.stderr.write(f'bench: {text}\n'),
+                 cpus=((), ()) if args.no_pin else None)
     write_report(report, out, args.json)

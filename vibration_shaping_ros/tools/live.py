@@ -223,11 +223,18 @@ class Session:
 
     def get_parameters(self, names: Sequence[str]) -> Dict[str, Any]:
         """Return the generator's values of `names` (None for unset ones; arrays as lists)."""
+        from rcl_interfaces.msg import ParameterType
         from rclpy.parameter import parameter_value_to_python
 
-        result = self.call(self.parameters.get_parameters(list(names)), 'get_parameters')
-        values = {}
-        for name, value in zip(names, result.values):
+        # (the service answers nothing at all if one name is declared but unset: ask for the
+        # set ones only)
+        types = self.call(self.parameters.get_parameter_types(list(names)),
+                          'get_parameter_types').types
+        known = [name for name, type_ in zip(names, types)
+                 if type_ != ParameterType.PARAMETER_NOT_SET]
+        result = self.call(self.parameters.get_parameters(known), 'get_parameters')
+        values = dict.fromkeys(names)
+        for name, value in zip(known, result.values):
             value = parameter_value_to_python(value)
             if value is not None and not isinstance(value, (str, bool, int, float)):
                 value = list(value)
