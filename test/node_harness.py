@@ -34,6 +34,15 @@ def wait_for(predicate, timeout=10.0, process=None):
     return bool(predicate())
 
 
+def end_probe(process, executor, probe):
+    """Kill `process` if it still runs; shut the probe's executor down, destroy the probe."""
+    if process.poll() is None:
+        process.kill()
+        process.wait()
+    executor.shutdown()
+    probe.destroy_node()
+
+
 class SpinThread:
     """One executor serving `nodes` from a background thread; close() destroys them."""
 

@@ -20,7 +20,7 @@ if 'OPENBLAS_NUM_THREADS' not in os.environ:
 
 from builtin_interfaces.msg import Duration, Time
 from installed import installed_executable
-from node_harness import CONFIG, load_config, NAMES, SpinThread, wait_for, write_config
+from node_harness import CONFIG, end_probe, load_config, NAMES, SpinThread, wait_for, write_config
 import numpy as np
 import pytest
 from rclpy.node import Node
@@ -775,11 +775,7 @@ def test_installed_executable_runs_and_stops_cleanly(rclpy_context, monkeypatch,
         process.send_signal(signal.SIGINT)
         assert process.wait(timeout=15.0) == 0
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
-        executor.shutdown()
-        probe.destroy_node()
+        end_probe(process, executor, probe)
     output = process.stdout.read()
     assert 'Traceback' not in output, output
     assert 'first setpoint' in output

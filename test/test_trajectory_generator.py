@@ -16,7 +16,7 @@ from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from installed import installed_executable
 import jtc
-from node_harness import (CONFIG, load_config, NAMES, ROOT, SpinThread, wait_for,
+from node_harness import (CONFIG, end_probe, load_config, NAMES, ROOT, SpinThread, wait_for,
                           write_config)
 import numpy as np
 import pytest
@@ -864,11 +864,7 @@ def test_installed_executable_end_to_end(rclpy_context, monkeypatch, tmp_path):
         assert process.wait(timeout=15.0) == 0, output()
         text = output()
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
-        executor.shutdown()
-        probe.destroy_node()
+        end_probe(process, executor, probe)
         out.close()
         err.close()
     assert 'Traceback' not in text, text
@@ -939,11 +935,7 @@ def test_installed_executable_pins_its_processes(rclpy_context, monkeypatch, tmp
         try:
             process.wait(timeout=15.0)
         finally:
-            if process.poll() is None:
-                process.kill()
-                process.wait()
-            executor.shutdown()
-            probe.destroy_node()
+            end_probe(process, executor, probe)
 
 
 def planner_processes(parent):
