@@ -62,6 +62,8 @@
     # from rest arrive together), phase (on the straight line in joint space, one filter chain
     # holding every mode of the goal's joints; not with profile auto)
     synchronization: none
+    # real-time use: the stream and the planner on CPUs of their own, e.g. stream_cpus: [0]
+    # and planner_cpus: [1] (empty, the default: where the OS puts them)
 
 /**/flexible_axis_sim:
   ros__parameters:
