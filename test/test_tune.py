@@ -312,3 +312,23 @@ def test_a_session_of_the_caller_must_match_the_options():
     for session in (Other(), Blind()):
         with pytest.raises(ValueError, match='setpoints of options.generator'):
             tune(TuneOptions(joints=('elbow',)), None, session=session)
+
+
+def test_session_reads_parameters_when_some_are_unset(rclpy_context):
+    """The get_parameters service answers nothing if one name is unset: the session asks right."""
+    from rclpy.parameter import Parameter
+    from vibration_shaping_ros.tools.live import Session
+
+    node = Node('unset_parameters', context=rclpy_context, namespace=f'/vsr_unset_{os.getpid()}')
+    node.declare_parameter('count', 3)
+    node.declare_parameter('cpus', [1, 2])
+    node.declare_parameter('unset', Parameter.Type.DOUBLE)
+    spinner = SpinThread(rclpy_context, node)
+    session = Session(rclpy_context, generator=node.get_fully_qualified_name())
+    try:
+        assert session.parameters.wait_for_services(timeout_sec=10.0)
+        assert session.get_parameters(['count', 'unset', 'cpus']) == {
+            'count': 3, 'unset': None, 'cpus': [1, 2]}
+    finally:
+        session.close()
+        spinner.close()
