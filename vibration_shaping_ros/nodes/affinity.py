@@ -18,7 +18,9 @@ def usable_cpus() -> FrozenSet[int]:
 
 
 def check_cpus(cpus: Sequence[int]) -> str:
-    """Return why `cpus` (CPU numbers, empty: no pinning) cannot be pinned to, or ''."""
+    """Return why `cpus` (CPU numbers) cannot be pinned to, or ''."""
+    if not all(isinstance(cpu, int) and cpu >= 0 for cpu in cpus):
+        return f'must list CPU numbers (integers >= 0), got {list(cpus)!r}'
     if len(set(cpus)) != len(cpus):
         return f'lists a CPU twice: {list(cpus)}'
     unusable = sorted(set(cpus) - usable_cpus())

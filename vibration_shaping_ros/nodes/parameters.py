@@ -54,7 +54,7 @@ from vibration_shaping_ros.core.methods import PROFILES
 from vibration_shaping_ros.core.schedule import FrequencySchedule
 from vibration_shaping_ros.core.shapers import SHAPER_NAMES
 from vibration_shaping_ros.core.synchronization import check_phase, SYNCHRONIZATIONS
-from vibration_shaping_ros.nodes.affinity import check_cpus
+from vibration_shaping_ros.nodes.affinity import check_cpus, usable_cpus
 
 #: Per-joint parameter suffixes (``joints.<name>.<suffix>``).
 MODE_KEYS = ('frequencies_hz', 'damping_ratios')
@@ -112,8 +112,10 @@ class GeneratorConfig:
     initial_positions: Tuple[float, ...]
     planners: Mapping[str, Any]  # joint -> core MotionPlanner, AutoPlanner or scheduled_planner
     synchronization: str = DEFAULT_SYNCHRONIZATION
-    stream_cpus: Tuple[int, ...] = ()  # CPUs of the node's process (empty: not pinned)
-    planner_cpus: Tuple[int, ...] = ()  # CPUs of the planner process (empty: not pinned)
+    # CPUs of the node's process and of the planner process: the parameter's, or (empty
+    # parameter) every CPU the node could use at its start; () only where built by hand
+    stream_cpus: Tuple[int, ...] = ()
+    planner_cpus: Tuple[int, ...] = ()
 
     @property
     def joint_names(self) -> Tuple[str, ...]:
@@ -558,13 +560,11 @@ def generator_config_from_values(values: Mapping[str, Any]) -> GeneratorConfig:
             raise ParameterError('synchronization', str(error)) from None
     cpus = {}
     for name in ('stream_cpus', 'planner_cpus'):
-        listed = values.get(name) or []
-        if not all(isinstance(cpu, int) and cpu >= 0 for cpu in listed):
-            raise ParameterError(name, f'must list CPU numbers (integers >= 0), got {listed!r}')
+        listed = list(values.get(name) or [])
         why = check_cpus(listed)
         if why:
             raise ParameterError(name, why)
-        cpus[name] = tuple(int(cpu) for cpu in listed)
+        cpus[name] = tuple(listed) or tuple(sorted(usable_cpus()))
     return GeneratorConfig(joints=joints, rate_hz=rate_hz, profile=profile,
                            shaper=shaper, initial_positions=tuple(initial), planners=planners,
                            synchronization=synchronization, **cpus)

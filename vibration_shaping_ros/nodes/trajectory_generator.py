@@ -85,7 +85,7 @@ from trajectory_msgs.msg import JointTrajectory
 from vibration_shaping_ros.core.hermite import CUBIC, QUINTIC
 from vibration_shaping_ros.core.trajectory_shaping import JointTrajectory as TrajectoryInput
 from vibration_shaping_ros.core.trajectory_shaping import validate_trajectory
-from vibration_shaping_ros.nodes.affinity import pin_process, usable_cpus
+from vibration_shaping_ros.nodes.affinity import pin_process
 from vibration_shaping_ros.nodes.parameters import (
     declare_generator_parameters,
     generator_config_from_node,
@@ -205,8 +205,8 @@ class TrajectoryGenerator(Node):
         self._lock = threading.Lock()  # shared by the executor and the planner's reader thread
         self._stopping = False
         # The stream's CPUs (the middleware's threads so far and all later ones); the planner
-        # gets its own, or else every CPU this process could use before.
-        pin_process(self._config.stream_cpus or usable_cpus())
+        # gets its own (Setup.cpus), never inherited from the stream.
+        pin_process(self._config.stream_cpus)
         # First the planner process: it starts up while the rest is set up.
         self._planner = PlannerProcess(self._setup(), self._on_planner_message,
                                        self._on_planner_fault, PLANNER_TIMEOUT, PLANNER_COMMAND)
@@ -337,13 +337,12 @@ class TrajectoryGenerator(Node):
     def _setup(self) -> Setup:
         config = self._config
         return Setup(self._generation, self._names, dict(config.planners),
-                     config.synchronization,
-                     config.planner_cpus or tuple(sorted(usable_cpus())))
+                     config.synchronization, config.planner_cpus)
 
     # ---- parameters -------------------------------------------------------------------------
 
     def _apply_config(self, config: GeneratorConfig) -> None:
-        pin_process(config.stream_cpus or usable_cpus())
+        pin_process(config.stream_cpus)
         with self._lock:
             self._config = config
             self._generation += 1
