@@ -34,6 +34,15 @@ def wait_for(predicate, timeout=10.0, process=None):
     return bool(predicate())
 
 
+def spin_probe(executor, predicate, timeout, process):
+    """Spin a probe's `executor` until `predicate` holds or `timeout` s pass (`process` alive)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        assert process.poll() is None, 'the executable exited early'
+        executor.spin_once(timeout_sec=0.02)
+    return predicate()
+
+
 def end_probe(process, executor, probe):
     """Kill `process` if it still runs; shut the probe's executor down, destroy the probe."""
     if process.poll() is None:

@@ -16,8 +16,8 @@ from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from installed import installed_executable
 import jtc
-from node_harness import (CONFIG, end_probe, load_config, NAMES, ROOT, SpinThread, wait_for,
-                          write_config)
+from node_harness import (CONFIG, end_probe, load_config, NAMES, ROOT, spin_probe, SpinThread,
+                          wait_for, write_config)
 import numpy as np
 import pytest
 from rclpy.node import Node
@@ -838,13 +838,6 @@ def test_installed_executable_end_to_end(rclpy_context, monkeypatch, tmp_path):
     executor = make_executor(rclpy_context)
     executor.add_node(probe)
 
-    def spin_until(predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not predicate():
-            assert process.poll() is None, 'the executable exited early'
-            executor.spin_once(timeout_sec=0.02)
-        return predicate()
-
     def elbow_at(target):
         return bool(setpoints) and abs(setpoints[-1].points[0].positions[2] - target) < TIGHT
 
@@ -854,11 +847,12 @@ def test_installed_executable_end_to_end(rclpy_context, monkeypatch, tmp_path):
         return out.read() + err.read()
 
     try:
-        assert spin_until(lambda: goal_pub.get_subscription_count() > 0 and setpoints, 30.0), \
+        assert spin_probe(executor, lambda: goal_pub.get_subscription_count() > 0 and setpoints,
+                          30.0, process), \
             'no setpoints from the installed node'
         assert list(setpoints[-1].joint_names) == NAMES
         goal_pub.publish(JointState(name=['elbow'], position=[0.5]))
-        assert spin_until(lambda: plans and elbow_at(0.5), 15.0), output()
+        assert spin_probe(executor, lambda: plans and elbow_at(0.5), 15.0, process), output()
         assert plans[-1].points[-1].positions[2] == pytest.approx(0.5, abs=TIGHT)
         process.send_signal(signal.SIGINT)
         assert process.wait(timeout=15.0) == 0, output()
@@ -901,12 +895,10 @@ def test_installed_executable_pins_its_processes(rclpy_context, monkeypatch, tmp
     executor = make_executor(rclpy_context)
     executor.add_node(probe)
     try:
-        deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline and not (setpoints and planner_processes(process.pid)):
-            assert process.poll() is None, 'the executable exited early'
-            executor.spin_once(timeout_sec=0.02)
+        assert spin_probe(executor, lambda: setpoints and planner_processes(process.pid), 30.0,
+                          process)
         children = planner_processes(process.pid)
-        assert setpoints and len(children) == 1
+        assert len(children) == 1
         threads = os.listdir(f'/proc/{process.pid}/task')
         assert len(threads) > 1  # (the middleware's and the planner reader's too)
         assert {allowed_cpus(process.pid, task) for task in threads} == {str(stream)}
@@ -923,8 +915,7 @@ def test_installed_executable_pins_its_processes(rclpy_context, monkeypatch, tmp
         future = client.set_parameters_atomically([
             Parameter('stream_cpus', Parameter.Type.INTEGER_ARRAY, []),
             Parameter('planner_cpus', value=[stream])])
-        while not future.done():
-            executor.spin_once(timeout_sec=0.02)
+        assert spin_probe(executor, future.done, 10.0, process)
         assert future.result().result.successful, future.result().result.reason
         assert wait_for(lambda: planner_on(str(stream)), timeout=10.0)
         everywhere = allowed_cpus(os.getpid())  # (this test's own, never pinned)
