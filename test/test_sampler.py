@@ -249,3 +249,40 @@ def test_left_derivatives_are_the_limits_from_the_left_and_anchors_continue_a_pi
     assert motion.sampler.derivatives(end, 4)[:, 0].tolist() == [1.0, 0.0, 0.0, 0.0]
     np.testing.assert_allclose(motion.sampler.derivatives(end, 3, left=True)[:, 0],
                                [1.0, 0.0, 0.0], rtol=0, atol=1e-9)
+
+
+def test_tables_computed_together_equal_each_computed_alone():
+    """
+    sample_tables (one evaluation for every motion's missing Taylor data) = table() of each.
+
+    Mixed on purpose: smoothed and unsmoothed chains, different joints' limits and modes, a
+    motion half-sampled already (some rows computed), two images of one lead (phase
+    synchronisation: the lead evaluated once) and a resting joint; each against an equal motion
+    whose table is computed alone.
+    """
+    from vibration_shaping_ros.core.shaped_motion import sample_tables
+    from vibration_shaping_ros.core.synchronization import phase_planned
+
+    other = JointLimits(3.0, 12.0, 200.0)
+    slow_modes = (Mode(2.5, 0.02), Mode(9.8, 0.06))
+
+    def motions():
+        result = [MotionPlanner.from_method('damped_jerk+zv', LIMITS, MODES).plan(0.2, 1.1, 0.5),
+                  MotionPlanner.from_method('ruckig+zvd', other, slow_modes).plan(-1.0, 0.3),
+                  MotionPlanner.from_method('ruckig', LIMITS, ()).plan(0.0, -0.7, 0.1),
+                  MotionPlanner.from_method('jerk_limited+ei', other, MODES).plan(0.4, 0.6)]
+        result += phase_planned([MotionPlanner.from_method('damped_jerk+zvd', limits, MODES)
+                                 for limits in (LIMITS, other, LIMITS)],
+                                [0.0, 1.0, 0.5], [0.8, 0.2, 0.5], 0.2)
+        return result
+
+    together, alone = motions(), motions()
+    together[0].state_at(0.7)  # a row computed before: kept, the others computed with the rest
+    tables = sample_tables(together)
+    for motion, table, single in zip(alone, tables, [m.sampler.table() for m in alone]):
+        assert len(table) == len(single)
+        times = np.concatenate([off_event_times(motion, 200), motion.event_times()])
+        expected = np.array([single.state(t) for t in times])
+        actual = np.array([table.state(t) for t in times])
+        scale = np.max(np.abs(expected), axis=0) + 1.0
+        assert np.all(np.abs(actual - expected) <= 1e-13 * scale)

@@ -321,6 +321,27 @@ class MotionSampler(SampleTable):
         return MotionSampler(motion, list(self._starts), list(self._centers), self.events,
                              source=(lead, float(ratio), float(offset)))
 
+    def missing(self) -> Tuple[SampledMotion, List[int], List[float]]:
+        """
+        Return what gives the Taylor data this sampler lacks: (motion, intervals, times).
+
+        The motion to evaluate (an image's lead), the intervals of its sampler without Taylor
+        data and their expansion points (s); `store` takes the evaluation there
+        (shaped_motion.sample_tables evaluates those of many samplers at once).
+        """
+        if self._source is not None:
+            return self._source[0].sampler.missing()
+        motion = self._motion()
+        if motion is None:
+            raise RuntimeError('the motion of this sampler no longer exists')
+        indices = [index for index, row in enumerate(self._rows) if row is None]
+        return motion, indices, [self._centers[index] for index in indices]
+
+    def store(self, indices: List[int], values: np.ndarray) -> None:
+        """Keep the Taylor data of intervals `indices`: derivatives 0..6 at their centres."""
+        for index, row in zip(indices, (values.T * _SCALE).tolist()):
+            self._rows[index] = tuple(row)
+
     def _taylor(self, indices: List[int]) -> None:
         """Compute and keep the Taylor data of the intervals `indices` (one evaluation)."""
         if self._source is not None:
@@ -337,9 +358,7 @@ class MotionSampler(SampleTable):
         motion = self._motion()
         if motion is None:
             raise RuntimeError('the motion of this sampler no longer exists')
-        values = motion.evaluate([self._centers[i] for i in indices], MAX_ORDERS).T * _SCALE
-        for index, row in zip(indices, values.tolist()):
-            self._rows[index] = tuple(row)
+        self.store(indices, motion.evaluate([self._centers[i] for i in indices], MAX_ORDERS))
 
     def _row(self, index: int) -> Row:
         """Compute and keep the Taylor data of interval `index`."""

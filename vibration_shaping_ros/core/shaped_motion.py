@@ -14,16 +14,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 import math
-from typing import Iterator, List, Optional, Sequence, Tuple
+from typing import Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from .limits import JointLimits
 from .reference import DEGREE, PiecewiseReference, polynomial_reference, ruckig_reference, State
-from .sampler import MotionSampler
+from .sampler import MotionSampler, SampleTable
 from .shapers import identity, Shaper
-from .smoothing import FilteredReference, MAX_ORDERS, SmoothingFilter
+from .smoothing import filtered_outputs, FilteredReference, MAX_ORDERS, SmoothingFilter
 
 LIMIT_TOLERANCE = 1e-6
 """Relative tolerance on every limit check (velocity, acceleration, jerk, position)."""
@@ -134,21 +134,7 @@ class ShapedMotion:
 
         `orders` (1..MAX_ORDERS) asks for derivatives 0..orders-1 instead: (orders, n).
         """
-        times = np.atleast_1d(np.asarray(times, dtype=float))
-        shifted = (times[:, None] - self.shaper.times[None, :]).ravel()
-        if self.smoothing is not None:
-            base = self._filtered.outputs(shifted, orders)
-        else:
-            if not 1 <= orders <= MAX_ORDERS:
-                raise ValueError(f'orders must be 1..{MAX_ORDERS}, got {orders}')
-            base = np.zeros((orders, len(shifted)))  # a reference has degree DEGREE
-            base[:DEGREE + 1] = self.reference.derivatives(shifted, min(orders, DEGREE + 1))
-        values = base.reshape(orders, len(times), -1) @ self.shaper.amplitudes
-        # At rest exactly at the goal from the end on (the filters reach it up to rounding).
-        after = times >= self.end_time
-        values[0] = np.where(after, self.goal, values[0])
-        values[1:] = np.where(after, 0.0, values[1:])
-        return values
+        return evaluate_motions([self], [times], orders)[0]
 
     def event_times(self) -> np.ndarray:
         """Instants (s) where a derivative of the output may jump, sorted."""
@@ -314,6 +300,58 @@ def evaluate_schedule(schedule: Sequence[ShapedMotion], times: ArrayLike,
         chosen = which == index
         values[:, chosen] = schedule[index].evaluate(times[chosen], orders)
     return values
+
+
+def evaluate_motions(motions: Sequence[ShapedMotion], times: Sequence[ArrayLike],
+                     orders: int = 4) -> List[np.ndarray]:
+    """
+    Return ShapedMotion.evaluate of each motion at its `times`: [(orders, n_k)].
+
+    The smoothing filters of all the motions are evaluated (and set up, on first use) in one
+    vectorised pass, smoothing.filtered_outputs: what planning the joints of one goal needs.
+    """
+    if not 1 <= orders <= MAX_ORDERS:
+        raise ValueError(f'orders must be 1..{MAX_ORDERS}, got {orders}')
+    times = [np.atleast_1d(np.asarray(instants, dtype=float)) for instants in times]
+    shifted = [(instants[:, None] - motion.shaper.times[None, :]).ravel()
+               for motion, instants in zip(motions, times)]
+    smoothed = [k for k, motion in enumerate(motions) if motion.smoothing is not None]
+    bases = dict(zip(smoothed, filtered_outputs([motions[k]._filtered for k in smoothed],
+                                                [shifted[k] for k in smoothed], orders)
+                     if smoothed else []))
+    results = []
+    for k, (motion, instants) in enumerate(zip(motions, times)):
+        base = bases.get(k)
+        if base is None:  # no smoothing: the reference itself, of degree DEGREE
+            base = np.zeros((orders, len(shifted[k])))
+            base[:DEGREE + 1] = motion.reference.derivatives(shifted[k],
+                                                             min(orders, DEGREE + 1))
+        values = base.reshape(orders, len(instants), -1) @ motion.shaper.amplitudes
+        # At rest exactly at the goal from the end on (the filters reach it up to rounding).
+        after = instants >= motion.end_time
+        values[0] = np.where(after, motion.goal, values[0])
+        values[1:] = np.where(after, 0.0, values[1:])
+        results.append(values)
+    return results
+
+
+def sample_tables(motions: Sequence[ShapedMotion]) -> List[SampleTable]:
+    """
+    Return each motion's SampleTable (MotionSampler.table), computed together.
+
+    The Taylor data every sampler lacks come from one evaluate_motions call (an image's from
+    its lead's): a table per joint of a goal costs a fraction of one computed alone.
+    """
+    work: Dict[int, Tuple[ShapedMotion, List[int], List[float]]] = {}
+    for motion in motions:
+        source, indices, centers = motion.sampler.missing()
+        if indices:
+            work[id(source)] = source, indices, centers
+    jobs = list(work.values())
+    for (source, indices, _), values in zip(jobs, evaluate_motions(
+            [job[0] for job in jobs], [job[2] for job in jobs], MAX_ORDERS)):
+        source.sampler.store(indices, values)
+    return [motion.sampler.table() for motion in motions]
 
 
 def synchronized(motions: Sequence[ShapedMotion]) -> List[ShapedMotion]:

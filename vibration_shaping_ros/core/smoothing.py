@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 import math
-from typing import Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -97,15 +97,17 @@ class SmoothingFilter:
 
 
 def _integral_terms(coefficients: np.ndarray, local: np.ndarray,
-                    decay: float) -> Tuple[np.ndarray, np.ndarray]:
+                    decay: ArrayLike) -> Tuple[np.ndarray, np.ndarray]:
     """
     Return G(sigma) = int_0^sigma e^{-s (sigma - u)} p(u) du and p, p', ..., p^(DEGREE) there.
 
     G = sum_k (-1)^k p^(k)(sigma) sigma^{k+1} P(k+1, s sigma) / (s sigma)^{k+1}, exact for p of
-    degree <= DEGREE with ascending `coefficients` (n, DEGREE + 1) at `local` (n,).
+    degree <= DEGREE with ascending `coefficients` (n, DEGREE + 1) at `local` (n,); `decay`
+    the s of every row, or of each (n,).
     """
     derivative = derivatives_at(coefficients, local, DEGREE + 1)
-    weights = _SIGNS * local[:, None] ** _ORDERS * _gamma_ratio(_ORDERS, decay * local[:, None])
+    weights = _SIGNS * local[:, None] ** _ORDERS * _gamma_ratio(_ORDERS,
+                                                                (decay * local)[:, None])
     return np.einsum('kn,nk->n', derivative, weights), derivative
 
 
@@ -118,6 +120,8 @@ class FilteredReference:
     E is stored exactly at every break; in between it is e^{-s sigma} E_j + G_j(sigma).
     Derivatives follow from E' = (q - q_0) - s E, so every derivative is a difference of
     quantities of the size of the motion, never of the absolute position.
+    `filtered_outputs` evaluates several at once, in one vectorised pass (what a planner needs
+    for the joints of a goal).
     """
 
     def __init__(self, smoothing: SmoothingFilter, reference: PiecewiseReference) -> None:
@@ -128,29 +132,9 @@ class FilteredReference:
         rest = np.eye(1, DEGREE + 1) * (reference.final_position - self.offset)
         self._coefficients = np.vstack([pieces, rest])     # last: resting after the end
         self._starts = reference.breaks
-        widths = np.diff(reference.breaks)
-        decay = smoothing.decay
-        ends, _ = _integral_terms(pieces, widths, decay)
-        fades = np.exp(-decay * widths)
-        states = np.zeros(len(self._starts))
-        for j in range(len(widths)):
-            states[j + 1] = fades[j] * states[j] + ends[j]
-        self._states = states
-        self._fade = math.exp(-decay * smoothing.length)
-
-    def _state(self, times: np.ndarray, orders: int) -> np.ndarray:
-        """Return E and its derivatives up to `orders` - 1 at `times` (s); 0 before start."""
-        index = np.searchsorted(self._starts, times, side='right') - 1
-        before = index < 0
-        index = np.maximum(index, 0)
-        local = np.where(before, 0.0, times - self._starts[index])
-        decay = self.smoothing.decay
-        integral, motion = _integral_terms(self._coefficients[index], local, decay)
-        result = np.empty((orders, len(times)))
-        result[0] = np.exp(-decay * local) * self._states[index] + integral
-        for order in range(1, orders):
-            result[order] = motion[order - 1] - decay * result[order - 1]
-        return np.where(before, 0.0, result)
+        self._fade = math.exp(-smoothing.decay * smoothing.length)
+        # E at every break: computed on the first evaluation (for all its filters at once)
+        self._states: Optional[np.ndarray] = None
 
     def outputs(self, times: ArrayLike, orders: int = 4) -> np.ndarray:
         """
@@ -158,12 +142,68 @@ class FilteredReference:
 
         Up to MAX_ORDERS orders (E^(n) = q^(n-1) - s E^(n-1) needs q^(n-1) <= DEGREE).
         """
-        if not 1 <= orders <= MAX_ORDERS:
-            raise ValueError(f'orders must be 1..{MAX_ORDERS}, got {orders}')
-        times = np.atleast_1d(np.asarray(times, dtype=float))
-        length = self.smoothing.length
-        both = self._state(np.concatenate([times, times - length]), orders)
-        now, then = both[:, :len(times)], both[:, len(times):]
-        result = self.smoothing.height * (now - self._fade * then)
-        result[0] += self.offset
-        return result
+        return filtered_outputs([self], [times], orders)[0]
+
+
+def _prepare(filters: Sequence[FilteredReference]) -> None:
+    """Compute E at every break of each filter's reference: one vectorised pass for all."""
+    widths = [np.diff(f._starts) for f in filters]
+    every = np.concatenate(widths)
+    decay = np.repeat([f.smoothing.decay for f in filters], [len(width) for width in widths])
+    ends = _integral_terms(np.concatenate([f._coefficients[:-1] for f in filters]), every,
+                           decay)[0].tolist()
+    fades = np.exp(-decay * every).tolist()
+    first = 0
+    for f, width in zip(filters, widths):
+        states = [0.0]
+        for j in range(first, first + len(width)):
+            states.append(fades[j] * states[-1] + ends[j])
+        first += len(width)
+        f._states = np.array(states)
+
+
+def filtered_outputs(filters: Sequence[FilteredReference], times: Sequence[ArrayLike],
+                     orders: int = 4) -> List[np.ndarray]:
+    """
+    Return FilteredReference.outputs of each filter at its `times`: one vectorised pass.
+
+    Each result is (orders, len(times[k])). E at t and at t - T of every filter is evaluated
+    on the rows of one table that stacks every filter's pieces.
+    """
+    if not 1 <= orders <= MAX_ORDERS:
+        raise ValueError(f'orders must be 1..{MAX_ORDERS}, got {orders}')
+    unprepared = [f for f in filters if f._states is None]
+    if unprepared:
+        _prepare(unprepared)
+    times = [np.atleast_1d(np.asarray(instants, dtype=float)) for instants in times]
+    rows, locals_, decays, befores = [], [], [], []
+    first = 0  # the filter's first row in the stacked table
+    for f, instants in zip(filters, times):
+        both = np.concatenate([instants, instants - f.smoothing.length])
+        index = np.searchsorted(f._starts, both, side='right') - 1
+        before = index < 0
+        index = np.maximum(index, 0)
+        locals_.append(np.where(before, 0.0, both - f._starts[index]))
+        rows.append(index + first)
+        befores.append(before)
+        decays.append(np.full(len(both), f.smoothing.decay))
+        first += len(f._starts)
+    row, local = np.concatenate(rows), np.concatenate(locals_)
+    decay = np.concatenate(decays)
+    coefficients = np.concatenate([f._coefficients for f in filters])[row]
+    integral, motion = _integral_terms(coefficients, local, decay)
+    state = np.empty((orders, len(row)))
+    states = np.concatenate([f._states for f in filters])[row]
+    state[0] = np.exp(-decay * local) * states + integral
+    for order in range(1, orders):
+        state[order] = motion[order - 1] - decay * state[order - 1]
+    state[:, np.concatenate(befores)] = 0.0  # (E is 0 before the reference starts)
+    results, first = [], 0
+    for f, instants in zip(filters, times):
+        count = len(instants)
+        now, then = state[:, first:first + count], state[:, first + count:first + 2 * count]
+        result = f.smoothing.height * (now - f._fade * then)
+        result[0] += f.offset
+        results.append(result)
+        first += 2 * count
+    return results

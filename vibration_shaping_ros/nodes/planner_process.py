@@ -53,7 +53,7 @@ from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 from vibration_shaping_ros.core.controller_points import controller_points, ControllerPoints
 from vibration_shaping_ros.core.methods import MotionPlanner
 from vibration_shaping_ros.core.sampler import SampleTable
-from vibration_shaping_ros.core.shaped_motion import ShapedMotion, synchronized
+from vibration_shaping_ros.core.shaped_motion import sample_tables, ShapedMotion, synchronized
 from vibration_shaping_ros.core.synchronization import (check_phase, phase_planned,
                                                         phase_replanned,
                                                         points_path_deviation)
@@ -170,9 +170,10 @@ class PlannedMotion:
     delay: float = 0.0
 
     @classmethod
-    def of(cls, motion: ShapedMotion, from_rest: bool) -> 'PlannedMotion':
-        """Encode `motion` (its table computed at once: the stream never evaluates)."""
-        table = motion.sampler.table()
+    def of(cls, motion: ShapedMotion, from_rest: bool,
+           table: Optional[SampleTable] = None) -> 'PlannedMotion':
+        """Encode `motion` with its `table` (default: computed now; the stream never evaluates)."""
+        table = table if table is not None else motion.sampler.table()
         clean = replace(motion)  # without the cached filter state and sampler
         return cls(pickle.dumps(clean, pickle.HIGHEST_PROTOCOL), table,
                    float(motion.start_time), float(motion.valid_from), float(motion.end_time),
@@ -425,8 +426,9 @@ class PlanningService:
             if synchronization == 'time' and len(together) > 1:
                 motions.update(zip(together,
                                    synchronized([motions[name] for name in together])))
-            planned = {name: PlannedMotion.of(motion, name in fresh)
-                       for name, motion in motions.items()}
+            tables = sample_tables(list(motions.values()))  # (together: a fraction of the cost)
+            planned = {name: PlannedMotion.of(motion, name in fresh, table)
+                       for (name, motion), table in zip(motions.items(), tables)}
             for name, motion in motions.items():
                 self._keep(planned[name].ref, motion)
         except Exception:  # a bug must not end the planner: the stream reports it
