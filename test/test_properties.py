@@ -101,7 +101,9 @@ def check_motion(motion, profile, limits, start, goal, start_time):
     assert np.max(np.abs(states[1])) <= limits.max_velocity * scale
     assert np.max(np.abs(states[2])) <= limits.max_acceleration * scale
     if profile in UNBOUNDED_JERK_PROFILES:
-        if goal != start:
+        # (an acceleration within 1e-12 of its limit throughout is rounding to peaks: it has
+        # no jump to find, e.g. a velocity-limited move of 1e4 rad at 1e-3 rad/s)
+        if goal != start and np.max(np.abs(states[2])) > 1e-12 * limits.max_acceleration:
             assert motion.peaks()[2] == math.inf
     else:
         events = motion.event_times()

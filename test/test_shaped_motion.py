@@ -1,5 +1,6 @@
 """Tests of ShapedMotion's own operations: time shift, evaluation equivalences, peaks."""
 from dataclasses import replace
+import math
 
 import numpy as np
 import pytest
@@ -240,3 +241,21 @@ def test_time_scaled_reference_is_the_same_path_slower():
                                    rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match='time scaling'):
         reference.time_scaled(0.0)
+
+
+@pytest.mark.parametrize('method', ['cubic', 'trapezoid', 'damped_jerk+zv'])
+def test_peaks_see_the_acceleration_jumps_far_from_time_zero(method):
+    """
+    Peaks find acceleration jumps at absolute ROS times as near t = 0.
+
+    At 1.8e9 s (float spacing 2.4e-7 s) peaks() samples its one-sided limits a few ulps
+    from each event, not 1 ns (that is the event itself): the acceleration steps of
+    cubic and trapezoid are found there as near t = 0 (infinite jerk), and the damped-jerk
+    peak is the same (to the rounding of its sample instants there).
+    """
+    planner = MotionPlanner.from_method(method, LIMITS, MODES)
+    far, near = planner.plan(0.0, 1.0, 1.8e9).peaks(), planner.plan(0.0, 1.0, 0.0).peaks()
+    if method == 'damped_jerk+zv':
+        assert far[2] == pytest.approx(near[2], rel=1e-5) and math.isfinite(far[2])
+    else:
+        assert far[2] == near[2] == math.inf

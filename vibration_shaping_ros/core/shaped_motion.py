@@ -155,20 +155,22 @@ class ShapedMotion:
         events = self.event_times()
         events = events[(events >= first) & (events <= self.end_time)]
         grid = np.linspace(first, self.end_time, _DENSE_SAMPLES)
-        left, right = events - _ONE_SIDED, events + _ONE_SIDED
+        # (at least a few ulps of the event time: far from t = 0, 1 ns is below the spacing)
+        offsets = np.maximum(_ONE_SIDED, 4.0 * np.spacing(np.abs(events)))
+        left, right = events - offsets, events + offsets
         inner = left >= first
         states = self.evaluate(np.concatenate([grid, left[inner], right]))
         jerk = float(np.max(np.abs(states[3])))
         # the one-sided accelerations were sampled above: left[inner], then right
         lefts = states[2, len(grid):len(grid) + int(inner.sum())]
         jumps = states[2, len(grid) + len(lefts):][inner] - lefts
-        # A finite jerk moves the acceleration by at most 2 _ONE_SIDED jerk across an event;
+        # A finite jerk moves the acceleration by at most 2 offsets x jerk across an event;
         # anything beyond that (and rounding) is a jump, however small the motion.
         # (A motion at rest has no acceleration to scale by: rounding is measured against the
         # acceleration limit there.)
-        allowed = (1e-6 * float(np.max(np.abs(states[2]))) + 4 * _ONE_SIDED * jerk
+        allowed = (1e-6 * float(np.max(np.abs(states[2]))) + 4 * offsets[inner] * jerk
                    + 1e-12 * self.limits.max_acceleration)
-        if jumps.size and np.max(np.abs(jumps)) > allowed:
+        if np.any(np.abs(jumps) > allowed):
             jerk = math.inf
         return (float(np.max(np.abs(states[1]))), float(np.max(np.abs(states[2]))), jerk,
                 (float(np.min(states[0])), float(np.max(states[0]))))
