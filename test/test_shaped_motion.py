@@ -37,13 +37,16 @@ def test_gamma_ratio_matches_its_exact_series():
     from fractions import Fraction
     import math
 
-    from vibration_shaping_ros.core.smoothing import _gamma_ratio
+    from vibration_shaping_ros.core.smoothing import _gamma_ratios
 
-    for n in range(1, 7):
-        for x in (0.0, 1e-10, 2e-8, 1e-3, 0.5, 3.0, 30.0):
+    xs = (0.0, 1e-10, 2e-8, 1e-3, 0.5, 3.0, 12.0, 30.0)
+    ratios = _gamma_ratios(np.array(xs))
+    assert ratios.shape == (len(xs), 6)
+    for column, n in enumerate(range(1, 7)):
+        for row, x in enumerate(xs):
             exact = sum(Fraction(-1) ** m * Fraction(x) ** m / (math.factorial(m) * (m + n))
                         for m in range(400)) / math.factorial(n - 1)
-            assert float(_gamma_ratio(n, x)) == pytest.approx(float(exact), rel=1e-13)
+            assert ratios[row, column] == pytest.approx(float(exact), rel=1e-13), (n, x)
 
 
 def test_replanning_a_motion_at_rest_to_its_own_goal():

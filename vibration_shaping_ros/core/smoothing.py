@@ -22,27 +22,34 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.special import gamma, gammainc
+from scipy.special import gammainc
 
 from .limits import Mode
 from .reference import DEGREE, derivatives_at, PiecewiseReference
 
 
-def _gamma_ratio(order: ArrayLike, x: ArrayLike) -> np.ndarray:
+def _gamma_ratios(x: ArrayLike) -> np.ndarray:
     """
-    Return P(n, x) / x^n = int_0^1 e^{-x u} u^(n-1) du / (n-1)! for x >= 0 (n = `order`).
+    Return P(n, x) / x^n = int_0^1 e^{-x u} u^(n-1) du / (n-1)! for n = 1..DEGREE + 1, x >= 0.
 
-    P is the regularised lower incomplete gamma function; below x = 1e-8 the first two terms
-    of the series, (1 - n x / (n + 1)) / n!, are exact to double precision.
+    Shape x.shape + (DEGREE + 1,). P is the regularised lower incomplete gamma function,
+    evaluated for the highest order only (below x = 1e-8 the first two terms of its series,
+    (1 - n x / (n + 1)) / n!, exact to double precision); the lower orders follow from
+    g_n = x g_(n+1) + e^{-x} / n!, a sum of two positive terms (no cancellation).
     """
-    order, x = np.asarray(order, dtype=float), np.asarray(x, dtype=float)
+    x = np.asarray(x, dtype=float)
+    top = DEGREE + 1
     small = x < 1e-8
-    if not small.any():
-        return gammainc(order, x) / x ** order
     safe = np.where(small, 1.0, x)
-    value = gammainc(order, safe) / safe ** order
-    series = (1.0 - order * x / (order + 1.0)) / gamma(order + 1.0)
-    return np.where(small, series, value)
+    ratio = np.where(small, (1.0 - top * x / (top + 1.0)) / math.factorial(top),
+                     gammainc(top, safe) / safe ** top)
+    result = np.empty(x.shape + (top,))
+    result[..., top - 1] = ratio
+    fade = np.exp(-x)
+    for order in range(top - 1, 0, -1):
+        ratio = x * ratio + fade / math.factorial(order)
+        result[..., order - 1] = ratio
+    return result
 
 
 _ORDERS = np.arange(1.0, DEGREE + 2.0)
@@ -77,7 +84,7 @@ class SmoothingFilter:
     @cached_property
     def height(self) -> float:
         """Kernel value at t = 0: c = s / (1 - e^{-s T}) (1/s)."""
-        return 1.0 / (self.length * float(_gamma_ratio(1, np.array(self.decay * self.length))))
+        return 1.0 / (self.length * float(_gamma_ratios(self.decay * self.length)[0]))
 
     @property
     def jerk_factor(self) -> float:
@@ -106,8 +113,7 @@ def _integral_terms(coefficients: np.ndarray, local: np.ndarray,
     the s of every row, or of each (n,).
     """
     derivative = derivatives_at(coefficients, local, DEGREE + 1)
-    weights = _SIGNS * local[:, None] ** _ORDERS * _gamma_ratio(_ORDERS,
-                                                                (decay * local)[:, None])
+    weights = _SIGNS * local[:, None] ** _ORDERS * _gamma_ratios(decay * local)
     return np.einsum('kn,nk->n', derivative, weights), derivative
 
 
