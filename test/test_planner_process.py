@@ -16,6 +16,7 @@ import subprocess
 import sys
 import threading
 import time
+import weakref
 
 import jtc
 import numpy as np
@@ -415,6 +416,68 @@ def test_serve_builds_ahead_while_idle_and_sends_the_deviation_after():
         ours.close()
         thread.join(timeout=5.0)
     assert not thread.is_alive()  # (it ends when the channel closes)
+
+
+class _CycleMaker:
+    """A service whose requests leave reference cycles (garbage only the collector frees)."""
+
+    ahead_due = False
+    deviation_due = False
+
+    def __init__(self):
+        self.inside = False
+        self.collections_inside = 0
+        self.marker = None
+
+    def on_collection(self, phase, info):
+        if phase == 'start' and self.inside:
+            self.collections_inside += 1
+
+    def handle(self, message):
+        self.inside = True
+        try:
+            for _ in range(5000):  # past the collector's first threshold (700) many times
+                cycle = _Node()
+                cycle.me = cycle
+            cycle.me = cycle
+            self.marker = weakref.ref(cycle)
+            return message
+        finally:
+            self.inside = False
+
+
+class _Node:
+    pass
+
+
+def test_serve_collects_garbage_between_requests_only():
+    """
+    No garbage collection during a request; its cycles are collected once the channel is quiet.
+
+    With the automatic collector on, the 5000 cycles of the request would start collections
+    in the middle of it; serve has it off and collects after FOLLOW_UP_IDLE_S of quiet. The
+    collector is on again once serve ends.
+    """
+    import gc
+    from multiprocessing import Pipe
+    maker = _CycleMaker()
+    gc.callbacks.append(maker.on_collection)
+    ours, theirs = Pipe()
+    thread = threading.Thread(target=planner_process.serve, args=(theirs, maker), daemon=True)
+    thread.start()
+    try:
+        ours.send('work')
+        assert ours.recv() == 'work'
+        assert maker.collections_inside == 0
+        deadline = time.monotonic() + 5.0
+        while maker.marker() is not None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert maker.marker() is None  # collected while idle
+    finally:
+        ours.close()
+        thread.join(timeout=5.0)
+        gc.callbacks.remove(maker.on_collection)
+    assert not thread.is_alive() and gc.isenabled()
 
 
 def deserialize(data):

@@ -27,7 +27,7 @@ needs nothing but the current Setup. It exits when the socket closes (the node e
 SIGKILL) or when its parent changes (checked every PARENT_CHECK_S), so it never outlives the
 node; it runs in a session of its own, so a terminal's Ctrl-C reaches the node only, which
 then closes the socket; and at a lower priority (PLANNER_NICE), so that where both want a
-core the stream gets it.
+core the stream gets it. Its garbage collector runs between requests only (idle_collection).
 
 PlannerProcess (the node's side) starts the child, sends messages, receives the replies on a
 thread of its own, and supervises it: a child that exits, or leaves a request unanswered for
@@ -36,8 +36,10 @@ thread of its own, and supervises it: a child that exits, or leaves a request un
 from __future__ import annotations
 
 from collections import OrderedDict
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+import gc
 import math
 from multiprocessing.connection import Connection
 import os
@@ -48,7 +50,7 @@ import sys
 import threading
 import time
 import traceback
-from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
 
 from vibration_shaping_ros.core.controller_points import controller_points, ControllerPoints
 from vibration_shaping_ros.core.methods import MotionPlanner
@@ -79,6 +81,8 @@ FOLLOW_UP_IDLE_S = 0.02
 #: while goals keep coming the planner keeps itself for plans (their builds wait anyway).
 AHEAD_QUIET_S = 0.05
 AHEAD_TOLERANCE_S = 1e-9  # how far the stream's start may be from the plan's now + delay
+#: Tracked allocations (gc.get_count) past which serve collects even without a quiet spell.
+GC_BACKLOG = 200_000
 
 
 # ---------------------------------------------------------------------------------------------
@@ -603,29 +607,65 @@ def serve(connection: Connection, service: Optional[PlanningService] = None) -> 
     BuildRequest replaces an older one that has not started). Idle, the planner builds the
     trajectory of a plan ahead, while the reply travels and the stream commits it
     (PlanningService.build_ahead), and sends the path deviation of the last trajectory built
-    once nothing has come for FOLLOW_UP_IDLE_S.
+    once nothing has come for FOLLOW_UP_IDLE_S. Python's garbage collector runs then too,
+    never during a request (idle_collection).
     """
     service = service or PlanningService()
     build: Optional[BuildRequest] = None
-    while True:
-        if build is not None and not connection.poll(0.0):
-            request, build = build, None
-            connection.send(service.handle(request))
-            continue
-        if build is None and service.ahead_due and not connection.poll(0.0):
-            service.build_ahead()
-            continue
-        if build is None and service.deviation_due and not connection.poll(FOLLOW_UP_IDLE_S):
-            connection.send(service.path_deviation())
-            continue
-        try:
-            message = connection.recv()
-        except EOFError:
-            return
-        if isinstance(message, BuildRequest):
-            build = message
-            continue
-        connection.send(service.handle(message))
+    with idle_collection() as collect_due:
+        while True:
+            if build is not None and not connection.poll(0.0):
+                request, build = build, None
+                connection.send(service.handle(request))
+                continue
+            if build is None and service.ahead_due and not connection.poll(0.0):
+                service.build_ahead()
+                continue
+            quiet = build is None and (service.deviation_due or collect_due())
+            if quiet and not connection.poll(FOLLOW_UP_IDLE_S):
+                if service.deviation_due:
+                    connection.send(service.path_deviation())
+                gc.collect()
+                continue
+            if gc.get_count()[0] > GC_BACKLOG:  # (never quiet for long: collect anyway)
+                gc.collect()
+            try:
+                message = connection.recv()
+            except EOFError:
+                return
+            if isinstance(message, BuildRequest):
+                build = message
+                continue
+            connection.send(service.handle(message))
+            if isinstance(message, Setup):  # (the Setup's objects live until the next one)
+                gc.collect()
+                gc.freeze()
+
+
+@contextmanager
+def idle_collection() -> Iterator[Callable[[], bool]]:
+    """
+    Keep Python's garbage collector out of requests for the time of the block.
+
+    A collection of every generation costs ~10 ms in the planner (the imports' objects), one
+    of the youngest ~0.1 ms, and the automatic collector starts one whenever allocations pass
+    its thresholds: in the middle of a plan. So it is off: the objects alive at the start
+    (and after each Setup, see serve) are frozen (gc.freeze: never scanned again), and serve
+    collects what the requests left once the channel is quiet, when `collect_due()` says the
+    allocations since the last collection reached the collector's own first threshold. Plans
+    make no reference cycles (their garbage goes by reference counting); the collection is
+    for what does. The collector is restored at the end of the block.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    gc.collect()
+    gc.freeze()
+    try:
+        yield lambda: gc.get_count()[0] >= gc.get_threshold()[0]
+    finally:
+        gc.unfreeze()
+        if enabled:
+            gc.enable()
 
 
 def _watch_parent(parent: int) -> None:
