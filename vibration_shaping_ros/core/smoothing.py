@@ -133,10 +133,11 @@ class FilteredReference:
     def __init__(self, smoothing: SmoothingFilter, reference: PiecewiseReference) -> None:
         self.smoothing = smoothing
         self.offset = reference.first_position
-        pieces = reference.coefficients.copy()
-        pieces[:, 0] += reference.origin - self.offset
-        rest = np.eye(1, DEGREE + 1) * (reference.final_position - self.offset)
-        self._coefficients = np.vstack([pieces, rest])     # last: resting after the end
+        rows = np.zeros((len(reference.breaks), DEGREE + 1))
+        rows[:-1] = reference.coefficients
+        rows[:-1, 0] += reference.origin - self.offset
+        rows[-1, 0] = reference.final_position - self.offset  # resting after the end
+        self._coefficients = rows
         self._starts = reference.breaks
         self._fade = math.exp(-smoothing.decay * smoothing.length)
         # E at every break: computed on the first evaluation (for all its filters at once)
@@ -151,65 +152,61 @@ class FilteredReference:
         return filtered_outputs([self], [times], orders)[0]
 
 
-def _prepare(filters: Sequence[FilteredReference]) -> None:
-    """Compute E at every break of each filter's reference: one vectorised pass for all."""
-    widths = [np.diff(f._starts) for f in filters]
-    every = np.concatenate(widths)
-    decay = np.repeat([f.smoothing.decay for f in filters], [len(width) for width in widths])
-    ends = _integral_terms(np.concatenate([f._coefficients[:-1] for f in filters]), every,
-                           decay)[0].tolist()
-    fades = np.exp(-decay * every).tolist()
-    first = 0
-    for f, width in zip(filters, widths):
-        states = [0.0]
-        for j in range(first, first + len(width)):
-            states.append(fades[j] * states[-1] + ends[j])
-        first += len(width)
-        f._states = np.array(states)
-
-
 def filtered_outputs(filters: Sequence[FilteredReference], times: Sequence[ArrayLike],
                      orders: int = 4) -> List[np.ndarray]:
     """
     Return FilteredReference.outputs of each filter at its `times`: one vectorised pass.
 
-    Each result is (orders, len(times[k])). E at t and at t - T of every filter is evaluated
-    on the rows of one table that stacks every filter's pieces.
+    Each result is (orders, len(times[k])). Every integral term, E at t and t - T for each
+    filter and the states at the breaks of the filters not evaluated before, is one row of a
+    single _integral_terms call over the stacked pieces of all the filters.
     """
     if not 1 <= orders <= MAX_ORDERS:
         raise ValueError(f'orders must be 1..{MAX_ORDERS}, got {orders}')
-    unprepared = [f for f in filters if f._states is None]
-    if unprepared:
-        _prepare(unprepared)
+    if not filters:
+        return []
+    # the queries: t and t - T of each filter, on the piece that holds each (0 before it)
     times = [np.atleast_1d(np.asarray(instants, dtype=float)) for instants in times]
-    rows, locals_, decays, befores = [], [], [], []
-    first = 0  # the filter's first row in the stacked table
-    for f, instants in zip(filters, times):
-        both = np.concatenate([instants, instants - f.smoothing.length])
-        index = np.searchsorted(f._starts, both, side='right') - 1
-        before = index < 0
-        index = np.maximum(index, 0)
-        locals_.append(np.where(before, 0.0, both - f._starts[index]))
-        rows.append(index + first)
-        befores.append(before)
-        decays.append(np.full(len(both), f.smoothing.decay))
-        first += len(f._starts)
-    row, local = np.concatenate(rows), np.concatenate(locals_)
-    decay = np.concatenate(decays)
-    coefficients = np.concatenate([f._coefficients for f in filters])[row]
-    integral, motion = _integral_terms(coefficients, local, decay)
+    queries = [np.concatenate([instants, instants - f.smoothing.length])
+               for f, instants in zip(filters, times)]
+    counts = [len(both) for both in queries]
+    index = np.concatenate([np.searchsorted(f._starts, both, side='right') - 1
+                            for f, both in zip(filters, queries)])
+    before = index < 0
+    row = np.maximum(index, 0) + np.repeat(np.cumsum([0] + [len(f._starts) for f in filters])
+                                           [:-1], counts)  # (in the stacked pieces)
+    local = np.where(before, 0.0,
+                     np.concatenate(queries) - np.concatenate([f._starts for f in filters])[row])
+    decay = np.repeat([f.smoothing.decay for f in filters], counts)
+    # the set-up rows first: each piece of an unprepared filter over its whole width
+    unprepared = [f for f in filters if f._states is None]
+    widths = [np.diff(f._starts) for f in unprepared]
+    setup = sum(len(width) for width in widths)
+    setup_decay = np.repeat([f.smoothing.decay for f in unprepared], [len(w) for w in widths])
+    integral, motion = _integral_terms(
+        np.concatenate([f._coefficients[:-1] for f in unprepared]
+                       + [np.concatenate([f._coefficients for f in filters])[row]]),
+        np.concatenate(widths + [local]), np.concatenate([setup_decay, decay]))
+    ends = integral[:setup].tolist()
+    fades = np.exp(-setup_decay * np.concatenate(widths + [np.empty(0)])).tolist()
+    first = 0
+    for f, width in zip(unprepared, widths):  # E_(j+1) = e^{-s w_j} E_j + G_j(w_j)
+        states = [0.0]
+        for j in range(first, first + len(width)):
+            states.append(fades[j] * states[-1] + ends[j])
+        first += len(width)
+        f._states = np.array(states)
     state = np.empty((orders, len(row)))
-    states = np.concatenate([f._states for f in filters])[row]
-    state[0] = np.exp(-decay * local) * states + integral
+    state[0] = (np.exp(-decay * local) * np.concatenate([f._states for f in filters])[row]
+                + integral[setup:])
     for order in range(1, orders):
-        state[order] = motion[order - 1] - decay * state[order - 1]
-    state[:, np.concatenate(befores)] = 0.0  # (E is 0 before the reference starts)
+        state[order] = motion[order - 1, setup:] - decay * state[order - 1]
+    state[:, before] = 0.0  # (E is 0 before the reference starts)
     results, first = [], 0
-    for f, instants in zip(filters, times):
-        count = len(instants)
-        now, then = state[:, first:first + count], state[:, first + count:first + 2 * count]
+    for f, count in zip(filters, counts):
+        now, then = state[:, first:first + count // 2], state[:, first + count // 2:first + count]
         result = f.smoothing.height * (now - f._fade * then)
         result[0] += f.offset
         results.append(result)
-        first += 2 * count
+        first += count
     return results
