@@ -262,3 +262,21 @@ def test_peaks_see_the_acceleration_jumps_far_from_time_zero(method):
         assert far[2] == pytest.approx(near[2], rel=1e-5) and math.isfinite(far[2])
     else:
         assert far[2] == near[2] == math.inf
+
+
+@pytest.mark.parametrize('method', ['damped_jerk+zv', 'ruckig+ei', 'quintic'])
+def test_a_pickled_motion_is_the_same_motion(method):
+    """References and shapers pickle as lists (what crosses processes): bitwise the same."""
+    import pickle
+
+    motion = MotionPlanner.from_method(method, LIMITS, MODES).plan(0.2, 1.1, 1.8e9 / 7.0)
+    copy = pickle.loads(pickle.dumps(replace(motion), pickle.HIGHEST_PROTOCOL))
+    np.testing.assert_array_equal(copy.reference.breaks, motion.reference.breaks)
+    np.testing.assert_array_equal(copy.reference.coefficients, motion.reference.coefficients)
+    assert (copy.reference.origin, copy.reference.final) == (motion.reference.origin,
+                                                             motion.reference.final)
+    assert copy.shaper == motion.shaper and not copy.shaper.times.flags.writeable
+    assert (copy.planner, copy.limits, copy.smoothing) == (motion.planner, motion.limits,
+                                                           motion.smoothing)
+    times = np.linspace(motion.start_time - 0.1, motion.end_time + 0.1, 333)
+    np.testing.assert_array_equal(copy.evaluate(times), motion.evaluate(times))

@@ -88,6 +88,11 @@ class PiecewiseReference:
         object.__setattr__(self, 'breaks', breaks)
         object.__setattr__(self, 'coefficients', coefficients)
 
+    def __reduce__(self) -> Tuple[type, Tuple[object, ...]]:
+        """Pickle as plain lists: half the time of arrays (references cross processes)."""
+        return (PiecewiseReference,
+                (self.breaks.tolist(), self.coefficients.tolist(), self.origin, self.final))
+
     @classmethod
     def at_rest(cls, position: float, time: float) -> 'PiecewiseReference':
         """Return a reference resting at `position`, with one short constant piece from `time`."""
