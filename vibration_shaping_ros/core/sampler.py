@@ -289,16 +289,16 @@ class MotionSampler(SampleTable):
         """Lay out `motion`'s intervals: its event times, cut so that |s tau| <= 1."""
         decay = float(motion.smoothing.decay) if motion.smoothing else 0.0
         times = np.asarray(motion.event_times(), dtype=float)
-        lefts, widths = times[:-1], np.diff(times)
-        cuts = np.maximum(1, np.ceil(decay * widths / _MAX_DECAY_SPAN)).astype(int)
-        if np.all(cuts == 1):
-            starts = lefts
-        else:  # interval k cut into cuts[k] equal parts (the same float operations as one)
-            within = np.arange(int(cuts.sum())) - np.repeat(np.cumsum(cuts) - cuts, cuts)
-            starts = np.repeat(lefts, cuts) + np.repeat(widths, cuts) * within / np.repeat(
-                cuts, cuts)
-        ends = np.append(starts[1:], times[-1])
-        return cls(motion, starts.tolist(), (0.5 * (starts + ends)).tolist(), times)
+        events = times.tolist()
+        starts: List[float] = []
+        # (plain floats: a dozen intervals, where numpy calls would cost ten times more)
+        for left, right in zip(events, events[1:]):
+            width = right - left
+            cuts = max(1, math.ceil(decay * width / _MAX_DECAY_SPAN))  # equal parts
+            starts += [left + width * part / cuts for part in range(cuts)]
+        ends = starts[1:] + events[-1:]
+        return cls(motion, starts, [0.5 * (start + end) for start, end in zip(starts, ends)],
+                   times)
 
     def delayed(self, motion: SampledMotion, delay: float) -> 'MotionSampler':
         """Return the sampler of `motion`, this sampler's motion started `delay` s later."""

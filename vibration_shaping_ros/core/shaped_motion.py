@@ -139,8 +139,9 @@ class ShapedMotion:
     def event_times(self) -> np.ndarray:
         """Instants (s) where a derivative of the output may jump, sorted."""
         delays = [0.0, self.smoothing.length] if self.smoothing else [0.0]
-        starts = (self.reference.breaks[:, None] + np.array(delays)[None, :]).ravel()
-        return np.unique((starts[:, None] + self.shaper.times[None, :]).ravel())
+        shifts = self.shaper.times.tolist()  # (a few dozen sums: plain floats are quicker)
+        return np.array(sorted({(start + delay) + shift for start in self.reference.breaks.tolist()
+                                for delay in delays for shift in shifts}))
 
     def peaks(self, since: float = -math.inf) -> Tuple[float, float, float, Tuple[float, float]]:
         """
