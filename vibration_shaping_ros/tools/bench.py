@@ -242,30 +242,33 @@ def sample_setpoint(motions: Sequence[Any], time_s: float) -> np.ndarray:
 
 def bench_plan(method: str, budget: Budget) -> Dict[str, Any]:
     """
-    Time planning one goal for all 6 joints: plan and sampler layout, then the table.
+    Time planning one goal for all 6 joints: plan and sampler layout, then the tables.
 
     The figures are for the plan and layout; `with_table` adds every interval's Taylor data
-    (MotionSampler.table), what the node's planner process computes for each motion.
+    of the 6 motions, computed together (shaped_motion.sample_tables) as the node's planner
+    process does.
     """
+    from ..core.shaped_motion import sample_tables
     chain = planners(method)
     per_joint: List[float] = []
-    goals: List[Tuple[float, float]] = []  # (plan and layout, with the table), per goal
+    goals: List[Tuple[float, float]] = []  # (plan and layout, with the tables), per goal
     clock = time.perf_counter_ns
 
     def goal(rep: int) -> None:
-        planned = tabled = 0
+        planned = 0
+        motions = []
         for index, planner in enumerate(chain):
             start, target = _move(rep, index)
             begin = clock()
             motion = planner.plan(start, target, 10.0 * rep)
             motion.sampler  # its layout
             laid = clock()
-            motion.sampler.table()
-            end = clock()
             per_joint.append((laid - begin) * 1e-9)
             planned += laid - begin
-            tabled += end - begin
-        goals.append((planned * 1e-9, tabled * 1e-9))
+            motions.append(motion)
+        begin = clock()
+        sample_tables(motions)
+        goals.append((planned * 1e-9, (planned + clock() - begin) * 1e-9))
 
     goal(0)  # warm-up (imports, caches)
     per_joint.clear()
