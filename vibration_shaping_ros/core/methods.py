@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import math
-from typing import Optional, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 from .limits import JointLimits, Mode
 from .reference import PiecewiseReference, trapezoid_pieces
@@ -204,9 +204,10 @@ class MotionPlanner:
         shorter than `beat` (s; a lower acceleration only makes the reference longer).
         """
         limit = self.limits.max_jerk * (1.0 + LIMIT_TOLERANCE)
-        jerk, duration = self._step_jerk_peak(smoothing, acceleration, start, goal, start_time)
-        if beat is not None and duration >= beat * (1.0 + 1e-12):  # (1e-12: beyond rounding)
-            return None
+        steps = self._steps(smoothing, acceleration, start, goal, start_time)
+        if beat is not None and steps[2] >= beat * (1.0 + 1e-12):  # (1e-12: beyond rounding)
+            return None  # (known from the reference alone: no peak to evaluate)
+        jerk, duration = self._peak(smoothing, steps)
         rejected = None
         for attempt in range(40):
             if attempt:
@@ -250,18 +251,37 @@ class MotionPlanner:
         Return the exact peak jerk and the duration of the motion at `acceleration`.
 
         The same as the motion's smoothed_step_jerk_peak() and duration, without building
-        it: its reference's breaks and accelerations are those its ReferencePlanner computes
-        (the smoothed profiles' references have no jerk limit: trapezoid_pieces' closed form),
-        the duration adds the span of its filters as ShapedMotion does.
+        it (see _steps).
+        """
+        return self._peak(smoothing, self._steps(smoothing, acceleration, start, goal,
+                                                 start_time))
+
+    def _steps(self, smoothing: SmoothingFilter, acceleration: float, start: float,
+               goal: float, start_time: float
+               ) -> Tuple[List[float], List[float], float]:
+        """
+        Return the reference's breaks, its accelerations and the motion's duration (s).
+
+        Those its ReferencePlanner computes at `acceleration` (the smoothed profiles'
+        references have no jerk limit: trapezoid_pieces' closed form); the duration adds the
+        span of the filters as ShapedMotion does. No breaks at rest (no acceleration step).
         """
         pieces = trapezoid_pieces(start, goal, self.limits.max_velocity, acceleration,
                                   start_time)
         span = smoothing.length + self._shaper.duration
-        if pieces is None:  # at rest: no acceleration step
-            return 0.0, PiecewiseReference.at_rest(goal, start_time).end_time + span - start_time
+        if pieces is None:
+            rest = PiecewiseReference.at_rest(goal, start_time)
+            return [], [], rest.end_time + span - start_time
         breaks, rows = pieces
-        return (step_jerk_peak(breaks, [2.0 * row[2] for row in rows], smoothing, self._shaper),
-                breaks[-1] + span - start_time)
+        return breaks, [2.0 * row[2] for row in rows], breaks[-1] + span - start_time
+
+    def _peak(self, smoothing: SmoothingFilter, steps: Tuple[List[float], List[float], float]
+              ) -> Tuple[float, float]:
+        """Return the exact peak jerk and the duration of the motion of `steps` (_steps)."""
+        breaks, accelerations, duration = steps
+        if not breaks:
+            return 0.0, duration
+        return step_jerk_peak(breaks, accelerations, smoothing, self._shaper), duration
 
 
 def plan(method: str, start: float, goal: float, limits: JointLimits, modes: Sequence[Mode],
