@@ -480,6 +480,28 @@ def test_serve_collects_garbage_between_requests_only():
     assert not thread.is_alive() and gc.isenabled()
 
 
+def test_idle_collector_collects_the_young_generations_and_all_of_them_one_time_in_ten():
+    """Nine collections of generations 0-1, then one of all: the automatic collector's ratio."""
+    import gc
+    generations = []
+
+    def record(phase, info):
+        if phase == 'start':
+            generations.append(info['generation'])
+
+    with planner_process.IdleCollector() as collector:
+        assert not gc.isenabled()
+        gc.callbacks.append(record)
+        try:
+            for _ in range(2 * planner_process.GC_FULL_EVERY):
+                collector.collect()
+        finally:
+            gc.callbacks.remove(record)
+    assert gc.isenabled()
+    full = [1] * (planner_process.GC_FULL_EVERY - 1) + [2]
+    assert generations == full + full
+
+
 def deserialize(data):
     from rclpy.serialization import deserialize_message
     from trajectory_msgs.msg import JointTrajectory

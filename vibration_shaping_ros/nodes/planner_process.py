@@ -27,7 +27,7 @@ needs nothing but the current Setup. It exits when the socket closes (the node e
 SIGKILL) or when its parent changes (checked every PARENT_CHECK_S), so it never outlives the
 node; it runs in a session of its own, so a terminal's Ctrl-C reaches the node only, which
 then closes the socket; and at a lower priority (PLANNER_NICE), so that where both want a
-core the stream gets it. Its garbage collector runs between requests only (idle_collection).
+core the stream gets it. Its garbage collector runs between requests only (IdleCollector).
 
 PlannerProcess (the node's side) starts the child, sends messages, receives the replies on a
 thread of its own, and supervises it: a child that exits, or leaves a request unanswered for
@@ -36,7 +36,6 @@ thread of its own, and supervises it: a child that exits, or leaves a request un
 from __future__ import annotations
 
 from collections import OrderedDict
-from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 import gc
@@ -50,7 +49,7 @@ import sys
 import threading
 import time
 import traceback
-from typing import Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from vibration_shaping_ros.core.controller_points import controller_points, ControllerPoints
 from vibration_shaping_ros.core.methods import MotionPlanner
@@ -83,6 +82,7 @@ AHEAD_QUIET_S = 0.05
 AHEAD_TOLERANCE_S = 1e-9  # how far the stream's start may be from the plan's now + delay
 #: Tracked allocations (gc.get_count) past which serve collects even without a quiet spell.
 GC_BACKLOG = 200_000
+GC_FULL_EVERY = 10  # the planner's collections of every generation: one in this many
 
 
 # ---------------------------------------------------------------------------------------------
@@ -608,11 +608,11 @@ def serve(connection: Connection, service: Optional[PlanningService] = None) -> 
     trajectory of a plan ahead, while the reply travels and the stream commits it
     (PlanningService.build_ahead), and sends the path deviation of the last trajectory built
     once nothing has come for FOLLOW_UP_IDLE_S. Python's garbage collector runs then too,
-    never during a request (idle_collection).
+    never during a request (IdleCollector).
     """
     service = service or PlanningService()
     build: Optional[BuildRequest] = None
-    with idle_collection() as collect_due:
+    with IdleCollector() as collector:
         while True:
             if build is not None and not connection.poll(0.0):
                 request, build = build, None
@@ -621,14 +621,14 @@ def serve(connection: Connection, service: Optional[PlanningService] = None) -> 
             if build is None and service.ahead_due and not connection.poll(0.0):
                 service.build_ahead()
                 continue
-            quiet = build is None and (service.deviation_due or collect_due())
+            quiet = build is None and (service.deviation_due or collector.due)
             if quiet and not connection.poll(FOLLOW_UP_IDLE_S):
                 if service.deviation_due:
                     connection.send(service.path_deviation())
-                gc.collect()
+                collector.collect()
                 continue
             if gc.get_count()[0] > GC_BACKLOG:  # (never quiet for long: collect anyway)
-                gc.collect()
+                collector.collect()
             try:
                 message = connection.recv()
             except EOFError:
@@ -642,30 +642,49 @@ def serve(connection: Connection, service: Optional[PlanningService] = None) -> 
                 gc.freeze()
 
 
-@contextmanager
-def idle_collection() -> Iterator[Callable[[], bool]]:
+class IdleCollector:
     """
-    Keep Python's garbage collector out of requests for the time of the block.
+    Keep Python's garbage collector out of requests, for the time of a `with` block.
 
     A collection of every generation costs ~10 ms in the planner (the imports' objects), one
     of the youngest ~0.1 ms, and the automatic collector starts one whenever allocations pass
     its thresholds: in the middle of a plan. So it is off: the objects alive at the start
     (and after each Setup, see serve) are frozen (gc.freeze: never scanned again), and serve
-    collects what the requests left once the channel is quiet, when `collect_due()` says the
-    allocations since the last collection reached the collector's own first threshold. Plans
-    make no reference cycles (their garbage goes by reference counting); the collection is
-    for what does. The collector is restored at the end of the block.
+    calls `collect` once the channel is quiet and `due` says the allocations since the last
+    collection reached the collector's own first threshold: the young generations (~20 us),
+    every GC_FULL_EVERY-th time all of them (~0.3-2 ms), as the automatic collector's ratio
+    is. Plans make no reference cycles (their garbage goes by reference counting); the
+    collection is for what does. The collector's state is restored at the end of the block.
     """
-    enabled = gc.isenabled()
-    gc.disable()
-    gc.collect()
-    gc.freeze()
-    try:
-        yield lambda: gc.get_count()[0] >= gc.get_threshold()[0]
-    finally:
+
+    def __init__(self) -> None:
+        self._enabled = gc.isenabled()
+        self._young = 0  # young collections since the last full one
+
+    def __enter__(self) -> 'IdleCollector':
+        gc.disable()
+        gc.collect()
+        gc.freeze()
+        return self
+
+    def __exit__(self, *exception: object) -> None:
         gc.unfreeze()
-        if enabled:
+        if self._enabled:
             gc.enable()
+
+    @property
+    def due(self) -> bool:
+        """Whether the allocations since the last collection call for one."""
+        return gc.get_count()[0] >= gc.get_threshold()[0]
+
+    def collect(self) -> None:
+        """Collect the young generations, or every generation each GC_FULL_EVERY-th time."""
+        self._young += 1
+        if self._young >= GC_FULL_EVERY:
+            self._young = 0
+            gc.collect()
+        else:
+            gc.collect(1)
 
 
 def _watch_parent(parent: int) -> None:
