@@ -627,7 +627,7 @@ def serve(connection: Connection, service: Optional[PlanningService] = None) -> 
                     connection.send(service.path_deviation())
                 collector.collect()
                 continue
-            if gc.get_count()[0] > GC_BACKLOG:  # (never quiet for long: collect anyway)
+            if collector.overdue:  # (never quiet for long: collect anyway)
                 collector.collect()
             try:
                 message = connection.recv()
@@ -638,8 +638,7 @@ def serve(connection: Connection, service: Optional[PlanningService] = None) -> 
                 continue
             connection.send(service.handle(message))
             if isinstance(message, Setup):  # (the Setup's objects live until the next one)
-                gc.collect()
-                gc.freeze()
+                collector.settle()
 
 
 class IdleCollector:
@@ -663,8 +662,7 @@ class IdleCollector:
 
     def __enter__(self) -> 'IdleCollector':
         gc.disable()
-        gc.collect()
-        gc.freeze()
+        self.settle()
         return self
 
     def __exit__(self, *exception: object) -> None:
@@ -676,6 +674,16 @@ class IdleCollector:
     def due(self) -> bool:
         """Whether the allocations since the last collection call for one."""
         return gc.get_count()[0] >= gc.get_threshold()[0]
+
+    @property
+    def overdue(self) -> bool:
+        """Whether the allocations since the last collection passed GC_BACKLOG."""
+        return gc.get_count()[0] > GC_BACKLOG
+
+    def settle(self) -> None:
+        """Collect every generation, then freeze what lives (never scanned again)."""
+        gc.collect()
+        gc.freeze()
 
     def collect(self) -> None:
         """Collect the young generations, or every generation each GC_FULL_EVERY-th time."""
