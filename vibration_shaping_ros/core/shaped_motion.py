@@ -320,8 +320,7 @@ def evaluate_motions(motions: Sequence[ShapedMotion], times: Sequence[ArrayLike]
                for motion, instants in zip(motions, times)]
     smoothed = [k for k, motion in enumerate(motions) if motion.smoothing is not None]
     bases = dict(zip(smoothed, filtered_outputs([motions[k]._filtered for k in smoothed],
-                                                [shifted[k] for k in smoothed], orders)
-                     if smoothed else []))
+                                                [shifted[k] for k in smoothed], orders)))
     results = []
     for k, (motion, instants) in enumerate(zip(motions, times)):
         base = bases.get(k)

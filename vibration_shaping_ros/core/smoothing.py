@@ -181,14 +181,15 @@ def filtered_outputs(filters: Sequence[FilteredReference], times: Sequence[Array
     # the set-up rows first: each piece of an unprepared filter over its whole width
     unprepared = [f for f in filters if f._states is None]
     widths = [np.diff(f._starts) for f in unprepared]
-    setup = sum(len(width) for width in widths)
+    setup_width = np.concatenate(widths + [np.empty(0)])
+    setup = len(setup_width)
     setup_decay = np.repeat([f.smoothing.decay for f in unprepared], [len(w) for w in widths])
     integral, motion = _integral_terms(
         np.concatenate([f._coefficients[:-1] for f in unprepared]
                        + [np.concatenate([f._coefficients for f in filters])[row]]),
-        np.concatenate(widths + [local]), np.concatenate([setup_decay, decay]))
+        np.concatenate([setup_width, local]), np.concatenate([setup_decay, decay]))
     ends = integral[:setup].tolist()
-    fades = np.exp(-setup_decay * np.concatenate(widths + [np.empty(0)])).tolist()
+    fades = np.exp(-setup_decay * setup_width).tolist()
     first = 0
     for f, width in zip(unprepared, widths):  # E_(j+1) = e^{-s w_j} E_j + G_j(w_j)
         states = [0.0]
