@@ -60,6 +60,7 @@ from ..core.flexible_axis import FlexibleAxis
 from ..core.hermite import interpolate
 from ..core.limits import JointLimits, Mode
 from ..core.methods import MotionPlanner
+from ..core.shaped_motion import sample_tables
 
 EXECUTABLE = 'trajectory_generator'
 NODE_NAME = 'trajectory_generator'
@@ -248,7 +249,6 @@ def bench_plan(method: str, budget: Budget) -> Dict[str, Any]:
     of the 6 motions, computed together (shaped_motion.sample_tables) as the node's planner
     process does.
     """
-    from ..core.shaped_motion import sample_tables
     chain = planners(method)
     per_joint: List[float] = []
     goals: List[Tuple[float, float]] = []  # (plan and layout, with the tables), per goal
